@@ -1,0 +1,213 @@
+//! Automatic model choice: per user, from the weak labels alone, the most
+//! expressive model the calibration set can support.
+//!
+//! The paper shows the best model depends on how varied the calibration
+//! targets are: with one target (a dyad) only the constant offset is
+//! identifiable — a linear model then learns to map every gaze onto that one
+//! target, which lowers the error on the labels and wrecks VFOA elsewhere —
+//! while targets spread around the user (a meeting, a table of objects) let
+//! the head-aware model correct gains and head-pose-dependent errors.
+//!
+//! The rule, in order:
+//! 1. fewer than `min_samples_linear` samples → `Cst`;
+//! 2. fewer than two targets each carrying at least `min_label_share` of
+//!    the samples → `Cst` (one target cannot identify a gain);
+//! 3. label directions spread less than `min_spread` (the square root of
+//!    the largest eigenvalue of their Eq. 18-weighted covariance) → `Cst`;
+//! 4. otherwise `Cst`, `LinGazeReg` and `LinHeadGazeReg` are each fitted on
+//!    `folds − 1` folds and scored on the held-out fold by the weighted
+//!    median of squared residuals (robust to the wrong labels, as LMedS
+//!    is); a richer model replaces a simpler one only if it lowers the mean
+//!    held-out score by at least the fraction `margin`.
+//!
+//! Truth is never read: everything above is computed from weak labels.
+
+use crate::model::ModelKind;
+use crate::robust::{fit_robust, Fit, FitError, FitScratch, RobustConfig};
+use crate::sample::SampleSet;
+use crate::weights::target_weights;
+use crate::{median::weighted_median, vfoa::TargetId};
+use rand::Rng;
+
+/// Knobs of the automatic model choice.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AutoConfig {
+    /// Below this many samples only `Cst` is considered.
+    pub min_samples_linear: usize,
+    /// A target counts as distinct only if it labels at least this share of
+    /// the samples.
+    pub min_label_share: f64,
+    /// Minimal spread of the label directions (radians) for a linear model.
+    pub min_spread: f64,
+    /// Cross-validation folds (at least 2).
+    pub folds: usize,
+    /// Relative held-out improvement a richer model must bring.
+    pub margin: f64,
+}
+
+impl Default for AutoConfig {
+    fn default() -> Self {
+        AutoConfig {
+            min_samples_linear: 30,
+            min_label_share: 0.1,
+            min_spread: 3f64.to_radians(),
+            folds: 3,
+            margin: 0.05,
+        }
+    }
+}
+
+/// Why the automatic choice settled on its model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChoiceReason {
+    /// Too few samples for anything but an offset.
+    FewSamples,
+    /// Fewer than two substantial targets.
+    SingleTarget,
+    /// The targets are too close together to identify a gain.
+    NarrowTargets,
+    /// Chosen by held-out residuals.
+    HeldOut,
+}
+
+/// The outcome of [`choose_and_fit`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoChoice {
+    /// The fit of the chosen model on the whole set.
+    pub fit: Fit,
+    /// Why this model.
+    pub reason: ChoiceReason,
+    /// Mean held-out score of `Cst`, `LinGazeReg`, `LinHeadGazeReg` (rad²),
+    /// when the held-out test ran.
+    pub held_out: Option<[f64; 3]>,
+    /// Distinct substantial targets found.
+    pub targets: usize,
+    /// Spread of the label directions (radians).
+    pub spread: f64,
+}
+
+/// The candidates of the held-out comparison, simplest first.
+pub const CANDIDATES: [ModelKind; 3] = [ModelKind::Cst, ModelKind::LinGazeReg, ModelKind::LinHeadGazeReg];
+
+/// Chooses a model for `set` by the rule of this module and fits it.
+///
+/// Falls back to a simpler candidate if the chosen one cannot be fitted on
+/// the whole set; fails only if even `Cst` cannot.
+pub fn choose_and_fit<R: Rng + ?Sized>(
+    set: &SampleSet,
+    config: &AutoConfig,
+    robust: &RobustConfig,
+    rng: &mut R,
+    scratch: &mut FitScratch,
+) -> Result<AutoChoice, FitError> {
+    let (targets, spread) = label_variety(set, config.min_label_share);
+    let (mut choice, reason, held_out) = if set.len() < config.min_samples_linear {
+        (0, ChoiceReason::FewSamples, None)
+    } else if targets < 2 {
+        (0, ChoiceReason::SingleTarget, None)
+    } else if spread < config.min_spread {
+        (0, ChoiceReason::NarrowTargets, None)
+    } else {
+        let scores = held_out_scores(set, config.folds.max(2), robust, rng, scratch);
+        let mut best = 0;
+        for k in 1..CANDIDATES.len() {
+            if scores[k] < scores[best] * (1.0 - config.margin) {
+                best = k;
+            }
+        }
+        (best, ChoiceReason::HeldOut, Some(scores))
+    };
+    loop {
+        match fit_robust(set, CANDIDATES[choice], robust, rng, scratch) {
+            Ok(fit) => {
+                return Ok(AutoChoice {
+                    fit,
+                    reason,
+                    held_out,
+                    targets,
+                    spread,
+                })
+            }
+            Err(e) if choice == 0 => return Err(e),
+            Err(_) => choice -= 1,
+        }
+    }
+}
+
+/// Number of targets labelling at least `min_share` of the samples, and the
+/// spread (radians) of the label directions under the Eq. 18 weights.
+pub fn label_variety(set: &SampleSet, min_share: f64) -> (usize, f64) {
+    let n = set.len();
+    if n == 0 {
+        return (0, 0.0);
+    }
+    let (mut weights, mut work) = (Vec::new(), Vec::<TargetId>::new());
+    target_weights(set.labels(), &mut weights, &mut work);
+    let substantial = work
+        .iter()
+        .filter(|label| {
+            let count = set.labels().iter().filter(|l| l == label).count();
+            count as f64 >= min_share * n as f64
+        })
+        .count();
+    let directions = || {
+        weights
+            .iter()
+            .zip(set.target_yaw.iter().zip(&set.target_pitch))
+            .map(|(w, (y, p))| (*w, *y, *p))
+    };
+    let (my, mp) = directions().fold((0.0, 0.0), |(my, mp), (w, y, p)| (my + w * y, mp + w * p));
+    let (mut syy, mut spp, mut syp) = (0.0, 0.0, 0.0);
+    for (w, y, p) in directions() {
+        let (dy, dp) = (y - my, p - mp);
+        syy += w * dy * dy;
+        spp += w * dp * dp;
+        syp += w * dy * dp;
+    }
+    // Largest eigenvalue of [[syy, syp], [syp, spp]].
+    let half_trace = 0.5 * (syy + spp);
+    let largest = half_trace + (0.25 * (syy - spp) * (syy - spp) + syp * syp).sqrt();
+    (substantial, largest.max(0.0).sqrt())
+}
+
+/// Mean over folds of the held-out weighted median of squared residuals of
+/// each candidate; `+∞` for a candidate that cannot be fitted on some fold.
+fn held_out_scores<R: Rng + ?Sized>(
+    set: &SampleSet,
+    folds: usize,
+    robust: &RobustConfig,
+    rng: &mut R,
+    scratch: &mut FitScratch,
+) -> [f64; 3] {
+    let mut scores = [0.0; 3];
+    let (mut train, mut test) = (
+        SampleSet::with_capacity(set.len()),
+        SampleSet::with_capacity(set.len() / folds + 1),
+    );
+    let (mut weights, mut work, mut pairs) = (Vec::new(), Vec::new(), Vec::new());
+    for fold in 0..folds {
+        train.clear();
+        test.clear();
+        for (i, s) in set.iter().enumerate() {
+            let part = if i % folds == fold { &mut test } else { &mut train };
+            let _ = part.push(s);
+        }
+        target_weights(test.labels(), &mut weights, &mut work);
+        let total: f64 = weights.iter().sum();
+        for (k, model) in CANDIDATES.into_iter().enumerate() {
+            let Ok(fit) = fit_robust(&train, model, robust, rng, scratch) else {
+                scores[k] = f64::INFINITY;
+                continue;
+            };
+            pairs.clear();
+            pairs.extend(test.iter().zip(&weights).map(|(s, w)| {
+                let r = s.target - fit.params.apply(s.gaze, s.head);
+                (r.norm_squared(), *w)
+            }));
+            scores[k] += weighted_median(&mut pairs, total) / folds as f64;
+        }
+    }
+    scores
+}

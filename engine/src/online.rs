@@ -1,0 +1,309 @@
+//! Online calibration (Sec. 4.7): a bounded sample set where a new sample
+//! replaces a uniformly random old one when full, a refit policy, and the
+//! per-user calibrator that ties them to a model.
+
+use crate::auto::{choose_and_fit, AutoConfig};
+use crate::model::{ModelKind, Params};
+use crate::robust::{fit_robust, Fit, FitError, FitScratch, RobustConfig};
+use crate::sample::{NonFiniteSample, Sample, SampleSet};
+use rand::Rng;
+
+/// A calibration set of bounded size. Until it holds `capacity` samples it
+/// grows; then each new sample overwrites one chosen uniformly at random, so
+/// an old sample survives `k` later updates with probability
+/// `(1 − 1/capacity)^k`.
+#[derive(Debug, Clone)]
+pub struct OnlineSet {
+    samples: SampleSet,
+    capacity: Option<usize>,
+    accepted: u64,
+}
+
+/// Where [`OnlineSet::push`] put a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slot {
+    /// Appended at this index (the set was not full).
+    Appended(usize),
+    /// Overwrote the sample at this index.
+    Replaced(usize),
+}
+
+impl OnlineSet {
+    /// A set holding at most `capacity` samples (`None`: unbounded). A
+    /// capacity of 0 is treated as 1.
+    pub fn new(capacity: Option<usize>) -> Self {
+        let capacity = capacity.map(|c| c.max(1));
+        OnlineSet {
+            samples: SampleSet::with_capacity(capacity.unwrap_or(1024).min(1 << 16)),
+            capacity,
+            accepted: 0,
+        }
+    }
+
+    /// Adds a sample (refusing non-finite ones, which leave the set as it was).
+    pub fn push<R: Rng + ?Sized>(&mut self, sample: Sample, rng: &mut R) -> Result<Slot, NonFiniteSample> {
+        let slot = match self.capacity {
+            Some(cap) if self.samples.len() >= cap => {
+                let index = rng.random_range(0..self.samples.len());
+                self.samples.replace(index, sample)?;
+                Slot::Replaced(index)
+            }
+            _ => {
+                self.samples.push(sample)?;
+                Slot::Appended(self.samples.len() - 1)
+            }
+        };
+        self.accepted += 1;
+        Ok(slot)
+    }
+
+    /// The samples held now.
+    pub fn samples(&self) -> &SampleSet {
+        &self.samples
+    }
+
+    /// Number of samples held.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// True when no sample is held.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// The capacity (`None`: unbounded).
+    pub fn capacity(&self) -> Option<usize> {
+        self.capacity
+    }
+
+    /// Samples accepted since creation, including those since replaced.
+    pub fn accepted(&self) -> u64 {
+        self.accepted
+    }
+
+    /// Forgets every sample.
+    pub fn clear(&mut self) {
+        self.samples.clear();
+        self.accepted = 0;
+    }
+}
+
+/// When an online calibrator refits: after every `every_samples` new samples
+/// and/or every `every_seconds` of session time, whichever comes first. With
+/// neither set it refits on every new sample (the authors' code).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefitPolicy {
+    /// Refit after this many new samples.
+    pub every_samples: Option<u32>,
+    /// Refit when this many seconds have passed since the last refit and at
+    /// least one sample arrived.
+    pub every_seconds: Option<f64>,
+}
+
+impl Default for RefitPolicy {
+    /// Once a second of session time, or every 30 new samples.
+    fn default() -> Self {
+        RefitPolicy {
+            every_samples: Some(30),
+            every_seconds: Some(1.0),
+        }
+    }
+}
+
+/// Tracks when the next refit is due under a [`RefitPolicy`]; time is the
+/// session clock the caller passes in, never a wall clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefitSchedule {
+    policy: RefitPolicy,
+    new_samples: u32,
+    last_refit: Option<f64>,
+}
+
+impl RefitSchedule {
+    /// A schedule that has never refitted.
+    pub fn new(policy: RefitPolicy) -> Self {
+        RefitSchedule {
+            policy,
+            new_samples: 0,
+            last_refit: None,
+        }
+    }
+
+    /// Notes one new sample.
+    pub fn on_sample(&mut self) {
+        self.new_samples = self.new_samples.saturating_add(1);
+    }
+
+    /// True when a refit is due at time `now`.
+    pub fn due(&self, now: f64) -> bool {
+        if self.new_samples == 0 {
+            return false;
+        }
+        let by_count = self
+            .policy
+            .every_samples
+            .is_some_and(|k| self.new_samples >= k.max(1));
+        let by_time = self
+            .policy
+            .every_seconds
+            .is_some_and(|s| self.last_refit.is_none_or(|last| now - last >= s));
+        let neither = self.policy.every_samples.is_none() && self.policy.every_seconds.is_none();
+        by_count || by_time || neither
+    }
+
+    /// Notes that a refit happened at `now`.
+    pub fn refitted(&mut self, now: f64) {
+        self.new_samples = 0;
+        self.last_refit = Some(now);
+    }
+
+    /// The policy followed.
+    pub fn policy(&self) -> RefitPolicy {
+        self.policy
+    }
+}
+
+/// Which model a calibrator fits.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelChoice {
+    /// Always this model.
+    Fixed(ModelKind),
+    /// Chosen per user from the weak labels (see [`crate::auto`]).
+    #[default]
+    Auto,
+}
+
+/// Everything an online calibrator is configured with.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OnlineConfig {
+    /// No correction before the set holds this many samples (paper: 10).
+    pub nmin: usize,
+    /// Set capacity (paper: 100, 1000 or unbounded).
+    pub nmax: Option<usize>,
+    /// When to refit.
+    pub refit: RefitPolicy,
+    /// Fixed model or automatic choice.
+    pub model: ModelChoice,
+    /// The robust fit.
+    pub robust: RobustConfig,
+    /// The automatic choice.
+    pub auto: AutoConfig,
+}
+
+impl Default for OnlineConfig {
+    fn default() -> Self {
+        OnlineConfig {
+            nmin: 10,
+            nmax: Some(1000),
+            refit: RefitPolicy::default(),
+            model: ModelChoice::Auto,
+            robust: RobustConfig::default(),
+            auto: AutoConfig::default(),
+        }
+    }
+}
+
+/// One user's online calibration: collects samples, refits on schedule and
+/// corrects gaze with the latest parameters. Single-threaded and clock-free;
+/// the live service runs the same steps with the refit on a worker.
+#[derive(Debug, Clone)]
+pub struct OnlineCalibrator<R> {
+    config: OnlineConfig,
+    set: OnlineSet,
+    schedule: RefitSchedule,
+    current: Option<Fit>,
+    rng: R,
+    scratch: FitScratch,
+}
+
+impl<R: Rng> OnlineCalibrator<R> {
+    /// A calibrator with no sample yet, drawing its randomness (replacement
+    /// and LMedS subsets) from `rng`.
+    pub fn new(config: OnlineConfig, rng: R) -> Self {
+        OnlineCalibrator {
+            set: OnlineSet::new(config.nmax),
+            schedule: RefitSchedule::new(config.refit),
+            config,
+            current: None,
+            rng,
+            scratch: FitScratch::new(),
+        }
+    }
+
+    /// Adds a weak label.
+    pub fn add_sample(&mut self, sample: Sample) -> Result<Slot, NonFiniteSample> {
+        let slot = self.set.push(sample, &mut self.rng)?;
+        self.schedule.on_sample();
+        Ok(slot)
+    }
+
+    /// Refits if the policy says so at `now` and the set holds at least
+    /// `nmin` samples. On failure the previous parameters stay in use.
+    /// Returns the outcome of the refit, if one was attempted.
+    pub fn refit_if_due(&mut self, now: f64) -> Option<Result<Fit, FitError>> {
+        if self.set.len() < self.config.nmin.max(1) || !self.schedule.due(now) {
+            return None;
+        }
+        self.schedule.refitted(now);
+        let outcome = fit_online_set(self.set.samples(), &self.config, &mut self.rng, &mut self.scratch);
+        if let Ok(fit) = outcome {
+            self.current = Some(fit);
+        }
+        Some(outcome)
+    }
+
+    /// The corrected gaze, or `None` while not calibrated.
+    #[inline]
+    pub fn correct(
+        &self,
+        gaze: crate::geometry::Angles,
+        head: crate::geometry::Angles,
+    ) -> Option<crate::geometry::Angles> {
+        self.current.as_ref().map(|f| f.params.apply(gaze, head))
+    }
+
+    /// The fit in use, if any.
+    pub fn current(&self) -> Option<&Fit> {
+        self.current.as_ref()
+    }
+
+    /// The parameters in use, if calibrated.
+    pub fn params(&self) -> Option<Params> {
+        self.current.map(|f| f.params)
+    }
+
+    /// The sample set.
+    pub fn set(&self) -> &OnlineSet {
+        &self.set
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &OnlineConfig {
+        &self.config
+    }
+
+    /// Forgets all samples and the fit (a user reset).
+    pub fn reset(&mut self) {
+        self.set.clear();
+        self.current = None;
+        self.schedule = RefitSchedule::new(self.config.refit);
+    }
+}
+
+/// Fits an online set with the configured model choice: the one refit step,
+/// shared by [`OnlineCalibrator`] and the live service's refit worker.
+pub fn fit_online_set<R: Rng + ?Sized>(
+    set: &SampleSet,
+    config: &OnlineConfig,
+    rng: &mut R,
+    scratch: &mut FitScratch,
+) -> Result<Fit, FitError> {
+    match config.model {
+        ModelChoice::Fixed(model) => fit_robust(set, model, &config.robust, rng, scratch),
+        ModelChoice::Auto => choose_and_fit(set, &config.auto, &config.robust, rng, scratch).map(|c| c.fit),
+    }
+}

@@ -1,0 +1,57 @@
+//! Per-target sample weights (Eq. 18): every target weighs the same in the
+//! LMedS median, however unevenly the labels are distributed among targets.
+
+use crate::vfoa::TargetId;
+
+/// Fills `weights` with `w_i = 1 / (J · N_j)` for each label of `labels`,
+/// `J` the number of distinct labels and `N_j` the count of label `j`, so the
+/// weights sum to 1. `work` is reusable scratch space. Returns `J`.
+pub fn target_weights(labels: &[TargetId], weights: &mut Vec<f64>, work: &mut Vec<TargetId>) -> usize {
+    work.clear();
+    work.extend_from_slice(labels);
+    work.sort_unstable();
+    // Run-length encode in place: work[..distinct] holds the distinct labels.
+    let mut counts: Vec<u32> = Vec::new();
+    let mut distinct = 0;
+    for i in 0..work.len() {
+        if i == 0 || work[i] != work[distinct - 1] {
+            work[distinct] = work[i];
+            distinct += 1;
+            counts.push(0);
+        }
+        counts[distinct - 1] += 1;
+    }
+    work.truncate(distinct);
+    weights.clear();
+    weights.extend(labels.iter().map(|label| {
+        let k = work.binary_search(label).unwrap_or(0);
+        1.0 / (distinct as f64 * counts[k] as f64)
+    }));
+    distinct
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_target_weighs_the_same() {
+        let labels: Vec<TargetId> = [1, 1, 1, 2, 3, 3].map(TargetId).to_vec();
+        let (mut w, mut work) = (Vec::new(), Vec::new());
+        assert_eq!(target_weights(&labels, &mut w, &mut work), 3);
+        let per_target = |t: u32| -> f64 {
+            labels
+                .iter()
+                .zip(&w)
+                .filter(|(l, _)| l.0 == t)
+                .map(|(_, w)| w)
+                .sum()
+        };
+        for t in 1..=3 {
+            assert!((per_target(t) - 1.0 / 3.0).abs() < 1e-15);
+        }
+        assert!((w[0] - 1.0 / 9.0).abs() < 1e-15 && (w[3] - 1.0 / 3.0).abs() < 1e-15);
+        assert_eq!(target_weights(&[], &mut w, &mut work), 0);
+        assert!(w.is_empty());
+    }
+}
