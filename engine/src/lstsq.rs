@@ -7,6 +7,9 @@
 //! One code path therefore serves all five models, at the price of a few
 //! multiplications by zero.
 
+// Matrix code reads best with explicit indices, as the formulas are written.
+#![allow(clippy::needless_range_loop)]
+
 use crate::model::ModelKind;
 use nalgebra::{Matrix5, Vector5};
 
@@ -42,6 +45,11 @@ impl Design {
             fixed_identity: !gaze,
             lambda: if model.regularised() { lambda } else { 0.0 },
         }
+    }
+
+    /// True when the design penalises its coefficients (λ > 0).
+    pub(crate) fn is_regularised(&self) -> bool {
+        self.lambda > 0.0
     }
 
     /// The same design without regularisation.
@@ -111,50 +119,120 @@ impl NormalEquations {
     /// `θ = (XᵀX + Λ)⁻¹ (Xᵀy + Λ θ₀)` over the design's active columns, the
     /// others held at zero. `None` when the system is singular.
     pub(crate) fn solve_axis(&self, design: &Design, axis: usize) -> Option<[f64; WIDTH]> {
-        let mut m = Matrix5::zeros();
-        let mut rhs = Vector5::zeros();
-        for i in 0..WIDTH {
-            for j in 0..WIDTH {
-                let (a, b) = if i <= j { (i, j) } else { (j, i) };
-                m[(i, j)] = if design.active[i] && design.active[j] {
-                    self.xtx[(a, b)]
-                } else {
-                    0.0
-                };
-            }
-            if !design.active[i] {
-                m[(i, i)] = 1.0;
-                continue;
-            }
-            rhs[i] = self.xty[axis][i];
-            if i != OFFSET_COLUMN && design.lambda > 0.0 {
-                m[(i, i)] += design.lambda;
-                // θ₀: the identity prior, 1 on the own-axis gaze gain.
-                if i == axis && !design.fixed_identity {
-                    rhs[i] += design.lambda;
-                }
-            }
-        }
-        let diagonal = m.diagonal();
-        let cholesky = m.cholesky()?;
-        let l = cholesky.l_dirty();
-        for i in 0..WIDTH {
-            let pivot = l[(i, i)] * l[(i, i)];
-            if pivot.is_nan() || pivot <= MIN_PIVOT_RATIO * diagonal[i] {
-                return None;
-            }
-        }
-        let theta = cholesky.solve(&rhs);
-        let out: [f64; WIDTH] = theta.into();
-        out.iter().all(|v| v.is_finite()).then_some(out)
+        let factor = self.factorise(design)?;
+        finite(factor.solve(self.rhs(design, axis)))
     }
 
-    /// Solves both axes; `None` when either is singular.
+    /// Solves both axes with one factorisation (they share `XᵀX + Λ`);
+    /// `None` when the system is singular.
     pub(crate) fn solve(&self, design: &Design) -> Option<[[f64; WIDTH]; 2]> {
-        Some([self.solve_axis(design, 0)?, self.solve_axis(design, 1)?])
+        let factor = self.factorise(design)?;
+        Some([
+            finite(factor.solve(self.rhs(design, 0)))?,
+            finite(factor.solve(self.rhs(design, 1)))?,
+        ])
+    }
+
+    /// Cholesky factor of `XᵀX + Λ` restricted to the active columns (the
+    /// inactive ones get an identity row and column), or `None` when a pivot
+    /// is too small relative to its diagonal entry.
+    fn factorise(&self, design: &Design) -> Option<Cholesky5> {
+        let mut m = [[0.0; WIDTH]; WIDTH];
+        for i in 0..WIDTH {
+            if !design.active[i] {
+                m[i][i] = 1.0;
+                continue;
+            }
+            for j in 0..=i {
+                if design.active[j] {
+                    m[i][j] = self.xtx[(j, i)];
+                }
+            }
+            if i != OFFSET_COLUMN {
+                m[i][i] += design.lambda;
+            }
+        }
+        Cholesky5::new(m)
+    }
+
+    /// `Xᵀy + Λ θ₀` of one axis over the active columns; θ₀ is the identity
+    /// prior: 1 on the own-axis gaze gain, 0 elsewhere.
+    fn rhs(&self, design: &Design, axis: usize) -> [f64; WIDTH] {
+        let mut rhs = [0.0; WIDTH];
+        for (i, slot) in rhs.iter_mut().enumerate() {
+            if design.active[i] {
+                *slot = self.xty[axis][i];
+            }
+        }
+        if design.active[axis] && !design.fixed_identity {
+            rhs[axis] += design.lambda;
+        }
+        rhs
     }
 }
 
+/// The Cholesky factor `L` (`M = L Lᵀ`) of a symmetric positive definite
+/// 5×5 matrix, on plain arrays: the LMedS loop solves one such system per
+/// proposal, and a fully unrolled fixed-size factorisation is several times
+/// cheaper there than a general one.
+struct Cholesky5 {
+    l: [[f64; WIDTH]; WIDTH],
+}
+
+impl Cholesky5 {
+    /// Factorises the lower triangle of `m`; `None` when a pivot is not
+    /// clearly positive (the matrix is singular or nearly so).
+    #[inline]
+    fn new(m: [[f64; WIDTH]; WIDTH]) -> Option<Self> {
+        let mut l = [[0.0; WIDTH]; WIDTH];
+        for j in 0..WIDTH {
+            let mut d = m[j][j];
+            for k in 0..j {
+                d -= l[j][k] * l[j][k];
+            }
+            if d.is_nan() || d <= MIN_PIVOT_RATIO * m[j][j] {
+                return None;
+            }
+            let pivot = d.sqrt();
+            l[j][j] = pivot;
+            for i in j + 1..WIDTH {
+                let mut v = m[i][j];
+                for k in 0..j {
+                    v -= l[i][k] * l[j][k];
+                }
+                l[i][j] = v / pivot;
+            }
+        }
+        Some(Cholesky5 { l })
+    }
+
+    /// Solves `L Lᵀ x = b`.
+    #[inline]
+    fn solve(&self, b: [f64; WIDTH]) -> [f64; WIDTH] {
+        let l = &self.l;
+        let mut z = [0.0; WIDTH];
+        for i in 0..WIDTH {
+            let mut v = b[i];
+            for k in 0..i {
+                v -= l[i][k] * z[k];
+            }
+            z[i] = v / l[i][i];
+        }
+        let mut x = [0.0; WIDTH];
+        for i in (0..WIDTH).rev() {
+            let mut v = z[i];
+            for k in i + 1..WIDTH {
+                v -= l[k][i] * x[k];
+            }
+            x[i] = v / l[i][i];
+        }
+        x
+    }
+}
+
+fn finite(theta: [f64; WIDTH]) -> Option<[f64; WIDTH]> {
+    theta.iter().all(|v| v.is_finite()).then_some(theta)
+}
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -121,7 +121,19 @@ pub enum FitError {
 /// evaluation sweeps) allocate only when the set grows.
 #[derive(Debug, Clone, Default)]
 pub struct FitScratch {
+    /// Per-target weights in the set's order.
     weights: Vec<f64>,
+    /// The set in a random order and in single precision, for the residual
+    /// scans: a random order lets early rejection see a fair sample of the
+    /// data first even when the set is in time order, and `f32` halves the
+    /// memory traffic and doubles the vector width. (Proposals and the final
+    /// fit are computed in `f64` from the set itself.)
+    shuffled: ScanColumns,
+    /// `weights` in the shuffled order, in `f64` for exact medians.
+    shuffled_weights: Vec<f64>,
+    order: Vec<usize>,
+    residuals: Vec<f64>,
+    residuals32: Vec<f32>,
     pairs: Vec<(f64, f64)>,
     inliers: [Vec<bool>; 2],
     labels: Vec<TargetId>,
@@ -175,7 +187,7 @@ pub fn fit_robust<R: Rng + ?Sized>(
         });
     }
     target_weights(set.labels(), &mut scratch.weights, &mut scratch.labels);
-    scratch.pairs.resize(n, (0.0, 0.0));
+    shuffle_into(set, rng, scratch);
     let total: f64 = scratch.weights.iter().sum();
     let design = Design::new(model, config.lambda);
     let proposal_design = if config.regularise_proposals {
@@ -208,6 +220,25 @@ pub fn fit_robust<R: Rng + ?Sized>(
             scratch,
         );
         degenerate += skipped;
+        // A ridge model is well posed on any set: when no minimal subset is
+        // regular (constant head pose, identical gaze…), search again with
+        // regularised proposals rather than refusing the set.
+        let (rows, median) = match rows {
+            None if design.is_regularised() && !config.regularise_proposals => {
+                let (rows, median, _) = search(
+                    set,
+                    &design,
+                    which,
+                    subset,
+                    config.iterations,
+                    total,
+                    rng,
+                    scratch,
+                );
+                (rows, median)
+            }
+            _ => (rows, median),
+        };
         let rows = rows.ok_or(degenerate_error(degenerate))?;
         match which {
             Which::Joint => {
@@ -225,25 +256,22 @@ pub fn fit_robust<R: Rng + ?Sized>(
         }
     }
 
-    // Filter: keep what the best proposal explains at least as well as its median.
+    // Filter: keep what the best proposal explains at least as well as its
+    // median — and never fewer samples than a proposal has, so that a small
+    // set whose best half cannot determine the model still gets a fit.
+    let thresholds = filter_thresholds(set, &best_rows, config.residual, medians, subset, scratch);
     let mut normal = [NormalEquations::new(), NormalEquations::new()];
     for axis in 0..2 {
         scratch.inliers[axis].clear();
         scratch.inliers[axis].resize(n, false);
     }
     for i in 0..n {
-        let r = residual(set, i, &best_rows);
-        let keep = match config.residual {
-            ResidualNorm::Joint => {
-                let k = r[0] * r[0] + r[1] * r[1] <= medians[0];
-                [k, k]
-            }
-            ResidualNorm::PerAxis => [r[0] * r[0] <= medians[0], r[1] * r[1] <= medians[1]],
-        };
+        let size = residual_sizes(residual(set, i, &best_rows), config.residual);
         let (x, y) = regression_row(set, i, &design);
         for axis in 0..2 {
-            scratch.inliers[axis][i] = keep[axis];
-            if keep[axis] {
+            let keep = size[axis] <= thresholds[axis];
+            scratch.inliers[axis][i] = keep;
+            if keep {
                 normal[axis].add(x, y);
             }
         }
@@ -262,6 +290,43 @@ pub fn fit_robust<R: Rng + ?Sized>(
         median_sq_residual: medians,
         degenerate_subsets: degenerate,
     })
+}
+
+/// Squared residual sizes used by the filter, per axis: the joint `‖r‖²`
+/// twice, or each axis's own `r²`.
+#[inline]
+fn residual_sizes(r: [f64; 2], norm: ResidualNorm) -> [f64; 2] {
+    match norm {
+        ResidualNorm::Joint => [r[0] * r[0] + r[1] * r[1]; 2],
+        ResidualNorm::PerAxis => [r[0] * r[0], r[1] * r[1]],
+    }
+}
+
+/// Per axis, the larger of the best proposal's weighted median and the
+/// `subset`-th smallest residual size.
+fn filter_thresholds(
+    set: &SampleSet,
+    rows: &[[f64; WIDTH]; 2],
+    norm: ResidualNorm,
+    medians: [f64; 2],
+    subset: usize,
+    scratch: &mut FitScratch,
+) -> [f64; 2] {
+    let mut thresholds = medians;
+    for (axis, threshold) in thresholds.iter_mut().enumerate() {
+        scratch.residuals.clear();
+        scratch
+            .residuals
+            .extend((0..set.len()).map(|i| residual_sizes(residual(set, i, rows), norm)[axis]));
+        let kept = scratch.residuals.iter().filter(|r| **r <= *threshold).count();
+        if kept < subset && subset <= scratch.residuals.len() {
+            let (_, kth, _) = scratch
+                .residuals
+                .select_nth_unstable_by(subset - 1, f64::total_cmp);
+            *threshold = threshold.max(*kth);
+        }
+    }
+    thresholds
 }
 
 /// Plain (regularised) least squares of `model` on every sample of `set`,
@@ -341,9 +406,79 @@ fn residual(set: &SampleSet, i: usize, rows: &[[f64; WIDTH]; 2]) -> [f64; 2] {
     ]
 }
 
-/// The LMedS search for one residual kind: returns the best proposal's full
-/// rows (`None` if every subset was degenerate), its weighted median and the
-/// number of degenerate subsets.
+/// The columns a residual scan reads, in single precision.
+#[derive(Debug, Clone, Default)]
+struct ScanColumns {
+    gaze_yaw: Vec<f32>,
+    gaze_pitch: Vec<f32>,
+    head_yaw: Vec<f32>,
+    head_pitch: Vec<f32>,
+    target_yaw: Vec<f32>,
+    target_pitch: Vec<f32>,
+    weight: Vec<f32>,
+    /// Real samples; the columns are padded beyond to a multiple of [`LANES`].
+    len: usize,
+}
+
+/// Width of the scan's lanes (eight `f32` fill one AVX register).
+const LANES: usize = 8;
+
+/// A padded column as whole lanes.
+#[inline(always)]
+fn lanes_of(column: &[f32]) -> std::slice::Iter<'_, [f32; LANES]> {
+    column.as_chunks::<LANES>().0.iter()
+}
+
+/// Copies `set` into `scratch.shuffled` in a uniformly random order, with
+/// its weights.
+fn shuffle_into<R: Rng + ?Sized>(set: &SampleSet, rng: &mut R, scratch: &mut FitScratch) {
+    let n = set.len();
+    scratch.order.clear();
+    scratch.order.extend(0..n);
+    for i in (1..n).rev() {
+        let j = rng.random_range(0..=i);
+        scratch.order.swap(i, j);
+    }
+    let columns = &mut scratch.shuffled;
+    let order = &scratch.order;
+    let copy = |out: &mut Vec<f32>, from: &[f64]| {
+        out.clear();
+        out.extend(order.iter().map(|&i| from[i] as f32));
+    };
+    copy(&mut columns.gaze_yaw, &set.gaze_yaw);
+    copy(&mut columns.gaze_pitch, &set.gaze_pitch);
+    copy(&mut columns.head_yaw, &set.head_yaw);
+    copy(&mut columns.head_pitch, &set.head_pitch);
+    copy(&mut columns.target_yaw, &set.target_yaw);
+    copy(&mut columns.target_pitch, &set.target_pitch);
+    copy(&mut columns.weight, &scratch.weights);
+    // Pad to whole lanes with weightless samples, so the scan needs no
+    // remainder loop; padding never counts in a weight sum or a median.
+    let padded = n.div_ceil(LANES) * LANES;
+    for column in [
+        &mut columns.gaze_yaw,
+        &mut columns.gaze_pitch,
+        &mut columns.head_yaw,
+        &mut columns.head_pitch,
+        &mut columns.target_yaw,
+        &mut columns.target_pitch,
+        &mut columns.weight,
+    ] {
+        column.resize(padded, 0.0);
+    }
+    columns.len = n;
+    scratch.shuffled_weights.clear();
+    scratch
+        .shuffled_weights
+        .extend(order.iter().map(|&i| scratch.weights[i]));
+    scratch.residuals.resize(n, 0.0);
+    scratch.residuals32.resize(n.div_ceil(LANES) * LANES, 0.0);
+    scratch.pairs.resize(n, (0.0, 0.0));
+}
+
+/// The LMedS search for one residual kind over `scratch.shuffled`: returns
+/// the best proposal's full rows (`None` if every subset was degenerate), its
+/// weighted median and the number of degenerate subsets.
 #[allow(clippy::too_many_arguments)]
 fn search<R: Rng + ?Sized>(
     set: &SampleSet,
@@ -377,35 +512,22 @@ fn search<R: Rng + ?Sized>(
             continue;
         };
         let rows = design.full_rows(rows);
+        let columns = &scratch.shuffled;
+        let residuals = &mut scratch.residuals32;
+        let bound = best_median as f32;
         let complete = match which {
-            Which::Joint => scan::<0>(
-                set,
-                &rows,
-                &scratch.weights,
-                &mut scratch.pairs,
-                best_median,
-                total,
-            ),
-            Which::Yaw => scan::<1>(
-                set,
-                &rows,
-                &scratch.weights,
-                &mut scratch.pairs,
-                best_median,
-                total,
-            ),
-            Which::Pitch => scan::<2>(
-                set,
-                &rows,
-                &scratch.weights,
-                &mut scratch.pairs,
-                best_median,
-                total,
-            ),
+            Which::Joint => scan::<0>(columns, &rows, residuals, bound, total),
+            Which::Yaw => scan::<1>(columns, &rows, residuals, bound, total),
+            Which::Pitch => scan::<2>(columns, &rows, residuals, bound, total),
         };
         if !complete {
             continue;
         }
+        let weights = &scratch.shuffled_weights;
+        for ((pair, r), w) in scratch.pairs.iter_mut().zip(residuals.iter()).zip(weights) {
+            *pair = (f64::from(*r), *w);
+        }
+        MEDIANS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let median = weighted_median(&mut scratch.pairs, total);
         if median < best_median {
             best_median = median;
@@ -435,61 +557,98 @@ fn draw_distinct<R: Rng + ?Sized>(rng: &mut R, n: usize, out: &mut [usize]) {
     }
 }
 
+/// Relative slack on the early-rejection test, covering the rounding of
+/// the single-precision weight sums (at most ~n·2⁻²⁴ relative), so that a
+/// proposal whose median beats the bound is never rejected.
+const REJECTION_SLACK: f32 = 1e-3;
+
 /// Computes every sample's squared residual (joint, yaw or pitch as `MODE`
-/// 0, 1, 2) into `pairs` with its weight. Stops early, returning `false`,
-/// once the residuals above `bound` carry more than half the weight: the
-/// proposal's weighted median is then certainly worse than `bound`.
-#[inline(never)]
+/// 0, 1, 2) into `residuals`. Stops early, returning `false`, once the
+/// residuals above `bound` carry more than half the weight: the proposal's
+/// weighted median is then certainly worse than `bound`.
+///
+/// Works block by block: a branch-free residual loop the compiler
+/// vectorises, then a branch-free eight-lane sum of the weights above the
+/// bound. On x86-64 machines with AVX2 the same code is compiled for 256-bit
+/// vectors and chosen at run time; the arithmetic (no FMA contraction), and
+/// so the result, is identical either way.
 fn scan<const MODE: u8>(
-    set: &SampleSet,
+    columns: &ScanColumns,
     rows: &[[f64; WIDTH]; 2],
-    weights: &[f64],
-    pairs: &mut [(f64, f64)],
-    bound: f64,
+    residuals: &mut [f32],
+    bound: f32,
     total: f64,
 ) -> bool {
-    let n = set.len();
-    let half = 0.5 * total;
-    let [ry, rp] = rows;
-    let columns = (
-        &set.gaze_yaw[..n],
-        &set.gaze_pitch[..n],
-        &set.head_yaw[..n],
-        &set.head_pitch[..n],
-        &set.target_yaw[..n],
-        &set.target_pitch[..n],
-    );
-    let weights = &weights[..n];
-    let pairs = &mut pairs[..n];
-    let mut above = 0.0;
-    let mut start = 0;
-    while start < n {
-        let end = (start + CHUNK).min(n);
-        for i in start..end {
-            let (gy, gp, hy, hp) = (columns.0[i], columns.1[i], columns.2[i], columns.3[i]);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { scan_avx2::<MODE>(columns, rows, residuals, bound, total) };
+    }
+    scan_portable::<MODE>(columns, rows, residuals, bound, total)
+}
+
+/// [`scan`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn scan_avx2<const MODE: u8>(
+    columns: &ScanColumns,
+    rows: &[[f64; WIDTH]; 2],
+    residuals: &mut [f32],
+    bound: f32,
+    total: f64,
+) -> bool {
+    scan_portable::<MODE>(columns, rows, residuals, bound, total)
+}
+
+/// The body of [`scan`], inlined into each instruction-set variant.
+#[inline(always)]
+fn scan_portable<const MODE: u8>(
+    columns: &ScanColumns,
+    rows: &[[f64; WIDTH]; 2],
+    residuals: &mut [f32],
+    bound: f32,
+    total: f64,
+) -> bool {
+    let half = (0.5 * total) as f32 * (1.0 + REJECTION_SLACK);
+    let ry = rows[0].map(|v| v as f32);
+    let rp = rows[1].map(|v| v as f32);
+    let inputs = lanes_of(&columns.gaze_yaw)
+        .zip(lanes_of(&columns.gaze_pitch))
+        .zip(lanes_of(&columns.head_yaw))
+        .zip(lanes_of(&columns.head_pitch))
+        .zip(lanes_of(&columns.target_yaw))
+        .zip(lanes_of(&columns.target_pitch))
+        .zip(lanes_of(&columns.weight));
+    let outputs = residuals.as_chunks_mut::<LANES>().0.iter_mut();
+    let mut above = [0.0f32; LANES];
+    for (step, (out, ((((((gy, gp), hy), hp), ty), tp), w))) in outputs.zip(inputs).enumerate() {
+        for k in 0..LANES {
+            let dy = ty[k] - (ry[0] * gy[k] + ry[1] * gp[k] + ry[2] * hy[k] + ry[3] * hp[k] + ry[4]);
+            let dp = tp[k] - (rp[0] * gy[k] + rp[1] * gp[k] + rp[2] * hy[k] + rp[3] * hp[k] + rp[4]);
             let r = match MODE {
-                0 => {
-                    let dy = columns.4[i] - (ry[0] * gy + ry[1] * gp + ry[2] * hy + ry[3] * hp + ry[4]);
-                    let dp = columns.5[i] - (rp[0] * gy + rp[1] * gp + rp[2] * hy + rp[3] * hp + rp[4]);
-                    dy * dy + dp * dp
-                }
-                1 => {
-                    let dy = columns.4[i] - (ry[0] * gy + ry[1] * gp + ry[2] * hy + ry[3] * hp + ry[4]);
-                    dy * dy
-                }
-                _ => {
-                    let dp = columns.5[i] - (rp[0] * gy + rp[1] * gp + rp[2] * hy + rp[3] * hp + rp[4]);
-                    dp * dp
-                }
+                0 => dy * dy + dp * dp,
+                1 => dy * dy,
+                _ => dp * dp,
             };
-            let w = weights[i];
-            pairs[i] = (r, w);
-            above += if r > bound { w } else { 0.0 };
+            out[k] = r;
+            above[k] += weight_if_above(r, w[k], bound);
         }
-        if above > half {
+        if (step + 1) % (CHUNK / LANES) == 0 && above.iter().sum::<f32>() > half {
             return false;
         }
-        start = end;
     }
-    true
+    above.iter().sum::<f32>() <= half
 }
+
+/// `w` if `r > bound`, else 0, without a branch (a mispredicted branch per
+/// sample would cost more than the residual itself).
+#[inline(always)]
+fn weight_if_above(r: f32, w: f32, bound: f32) -> f32 {
+    let mask = -i32::from(r > bound) as u32;
+    f32::from_bits(w.to_bits() & mask)
+}
+
+#[allow(missing_docs)]
+pub static SCANNED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+#[allow(missing_docs)]
+pub static MEDIANS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
