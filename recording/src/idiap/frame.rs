@@ -162,7 +162,7 @@ pub(crate) fn parse_fields(
     if fields.len() < 17 {
         return Err((fields.len(), IdiapProblem::TooFewFields(fields.len())));
     }
-    if (fields.len() - 17) % 5 != 0 {
+    if !(fields.len() - 17).is_multiple_of(5) {
         let extra = fields.len() - 17;
         return Err((fields.len() - 1, IdiapProblem::TargetGroups(extra)));
     }
