@@ -44,6 +44,10 @@ pub struct AutoConfig {
     pub folds: usize,
     /// Relative held-out improvement a richer model must bring.
     pub margin: f64,
+    /// Online: the choice is re-run every this many refits (and whenever the
+    /// set has doubled since); the refits in between fit the chosen model
+    /// only, which costs a tenth as much.
+    pub rechoose_every: u32,
 }
 
 impl Default for AutoConfig {
@@ -54,6 +58,7 @@ impl Default for AutoConfig {
             min_spread: 3f64.to_radians(),
             folds: 3,
             margin: 0.05,
+            rechoose_every: 10,
         }
     }
 }
@@ -210,4 +215,127 @@ fn held_out_scores<R: Rng + ?Sized>(
         }
     }
     scores
+}
+
+/// The automatic choice across the refits of one online user: remembers the
+/// chosen model and re-runs the choice only when it may have changed (see
+/// [`AutoConfig::rechoose_every`]), so that frequent refits stay cheap.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ModelSelector {
+    chosen: Option<(ModelKind, ChoiceReason)>,
+    refits_since_choice: u32,
+    size_at_choice: usize,
+}
+
+impl ModelSelector {
+    /// No choice made yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The model chosen last and why, if any.
+    pub fn chosen(&self) -> Option<(ModelKind, ChoiceReason)> {
+        self.chosen
+    }
+
+    /// Fits `set` with the remembered model, or chooses again first when due.
+    pub fn fit<R: Rng + ?Sized>(
+        &mut self,
+        set: &SampleSet,
+        config: &AutoConfig,
+        robust: &RobustConfig,
+        rng: &mut R,
+        scratch: &mut FitScratch,
+    ) -> Result<Fit, FitError> {
+        let due = match self.chosen {
+            None => true,
+            Some((_, reason)) => {
+                self.refits_since_choice + 1 >= config.rechoose_every.max(1)
+                    || set.len() >= 2 * self.size_at_choice.max(1)
+                    || (reason == ChoiceReason::FewSamples && set.len() >= config.min_samples_linear)
+            }
+        };
+        if let (false, Some((model, _))) = (due, self.chosen) {
+            if let Ok(fit) = fit_robust(set, model, robust, rng, scratch) {
+                self.refits_since_choice += 1;
+                return Ok(fit);
+            }
+        }
+        let choice = choose_and_fit(set, config, robust, rng, scratch)?;
+        self.chosen = Some((choice.fit.model, choice.reason));
+        self.refits_since_choice = 0;
+        self.size_at_choice = set.len();
+        Ok(choice.fit)
+    }
+
+    /// Forgets the choice.
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::angles;
+    use crate::model::Params;
+    use crate::seeded_rng;
+    use crate::synth::{scene, scene_samples, SceneSpec};
+
+    fn spec(targets: Vec<crate::Angles>) -> SceneSpec {
+        let d = |x: f64| x.to_radians();
+        SceneSpec {
+            targets,
+            frames: 6000,
+            params: Params {
+                a: nalgebra::Matrix2::new(0.8, 0.0, 0.0, 1.1),
+                b: nalgebra::Matrix2::new(0.15, 0.0, 0.0, 0.1),
+                c: nalgebra::Vector2::new(d(4.0), d(-3.0)),
+            },
+            aversion: 0.2,
+            head_follow: 0.5,
+            noise: d(2.0),
+            label_precision: 0.7,
+            labelled: 0.3,
+        }
+    }
+
+    #[test]
+    fn selector_remembers_its_choice_and_chooses_again_when_due() {
+        let d = |x: f64| x.to_radians();
+        let meeting = spec(vec![
+            angles(d(-40.0), 0.0),
+            angles(0.0, d(-5.0)),
+            angles(d(40.0), 0.0),
+        ]);
+        let set = scene_samples(&scene(&meeting, &mut seeded_rng(3)));
+        let config = AutoConfig::default();
+        let robust = RobustConfig::default();
+        let (mut rng, mut scratch) = (seeded_rng(4), FitScratch::new());
+        let mut selector = ModelSelector::new();
+        let first = selector
+            .fit(&set, &config, &robust, &mut rng, &mut scratch)
+            .unwrap();
+        let (model, reason) = selector.chosen().unwrap();
+        assert_eq!((first.model, reason), (model, ChoiceReason::HeldOut));
+        assert_ne!(
+            model,
+            ModelKind::Cst,
+            "three spread targets support a linear model"
+        );
+        for _ in 1..config.rechoose_every {
+            let fit = selector
+                .fit(&set, &config, &robust, &mut rng, &mut scratch)
+                .unwrap();
+            assert_eq!(fit.model, model);
+        }
+        // A dyad-sized set of one target makes the next choice Cst once it is due.
+        let dyad = spec(vec![angles(d(5.0), 0.0)]);
+        let one_target = scene_samples(&scene(&dyad, &mut seeded_rng(5)));
+        let fit = selector
+            .fit(&one_target, &config, &robust, &mut rng, &mut scratch)
+            .unwrap();
+        assert_eq!(fit.model, ModelKind::Cst);
+        assert_eq!(selector.chosen().map(|c| c.1), Some(ChoiceReason::SingleTarget));
+    }
 }

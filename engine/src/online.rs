@@ -2,7 +2,7 @@
 //! replaces a uniformly random old one when full, a refit policy, and the
 //! per-user calibrator that ties them to a model.
 
-use crate::auto::{choose_and_fit, AutoConfig};
+use crate::auto::{choose_and_fit, AutoConfig, ModelSelector};
 use crate::model::{ModelKind, Params};
 use crate::robust::{fit_robust, Fit, FitError, FitScratch, RobustConfig};
 use crate::sample::{NonFiniteSample, Sample, SampleSet};
@@ -216,6 +216,7 @@ pub struct OnlineCalibrator<R> {
     set: OnlineSet,
     schedule: RefitSchedule,
     current: Option<Fit>,
+    selector: ModelSelector,
     rng: R,
     scratch: FitScratch,
 }
@@ -229,6 +230,7 @@ impl<R: Rng> OnlineCalibrator<R> {
             schedule: RefitSchedule::new(config.refit),
             config,
             current: None,
+            selector: ModelSelector::new(),
             rng,
             scratch: FitScratch::new(),
         }
@@ -249,7 +251,19 @@ impl<R: Rng> OnlineCalibrator<R> {
             return None;
         }
         self.schedule.refitted(now);
-        let outcome = fit_online_set(self.set.samples(), &self.config, &mut self.rng, &mut self.scratch);
+        let (set, config) = (self.set.samples(), &self.config);
+        let outcome = match config.model {
+            ModelChoice::Fixed(model) => {
+                fit_robust(set, model, &config.robust, &mut self.rng, &mut self.scratch)
+            }
+            ModelChoice::Auto => self.selector.fit(
+                set,
+                &config.auto,
+                &config.robust,
+                &mut self.rng,
+                &mut self.scratch,
+            ),
+        };
         if let Ok(fit) = outcome {
             self.current = Some(fit);
         }
@@ -290,12 +304,14 @@ impl<R: Rng> OnlineCalibrator<R> {
     pub fn reset(&mut self) {
         self.set.clear();
         self.current = None;
+        self.selector.reset();
         self.schedule = RefitSchedule::new(self.config.refit);
     }
 }
 
-/// Fits an online set with the configured model choice: the one refit step,
-/// shared by [`OnlineCalibrator`] and the live service's refit worker.
+/// Fits a set once with the configured model choice, running the full
+/// automatic choice for `auto` (an online user keeps a
+/// [`ModelSelector`] instead, as [`OnlineCalibrator`] does).
 pub fn fit_online_set<R: Rng + ?Sized>(
     set: &SampleSet,
     config: &OnlineConfig,
