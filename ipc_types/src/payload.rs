@@ -1,0 +1,918 @@
+//! The zero-copy payloads, their enumeration codes and their validation.
+
+use crate::error::{Field, PayloadError};
+use crate::id::Id;
+use core::f64::consts::{FRAC_PI_2, PI};
+use core::fmt::Debug;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Largest allowed absolute value of a position coordinate, in metres.
+pub const POSITION_BOUND: f64 = 1e3;
+/// Allowed deviation of a quaternion's norm from 1.
+pub const QUATERNION_NORM_TOLERANCE: f64 = 0.01;
+
+const YAW_RANGE: &str = "[−π, π]";
+const PITCH_RANGE: &str = "[−π/2, π/2]";
+const TIME_RANGE: &str = "[0, ∞)";
+const POSITION_RANGE: &str = "[−1000, 1000]";
+
+/// One field of a payload's byte layout, as generated from the struct definition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldLayout {
+    /// Field name.
+    pub name: &'static str,
+    /// Rust type as written in the definition (`f64`, `[f64; 3]`, `Id`, …).
+    pub ty: &'static str,
+    /// Byte offset from the start of the payload.
+    pub offset: usize,
+    /// Size in bytes.
+    pub size: usize,
+}
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+/// What every payload of this crate offers. Sealed: only the types of this crate implement it,
+/// since [`Payload::as_bytes`] relies on their having no padding (checked at compile time).
+pub trait Payload: sealed::Sealed + Copy + Debug + PartialEq + ZeroCopySend + 'static {
+    /// The iceoryx2 type name (the `#[type_name]`), e.g. `gazecal::GazeFrameV1`. A Python or C
+    /// peer must announce the same name and size.
+    const TYPE_NAME: &'static str;
+    /// Every field in declaration (= memory) order; consecutive, no holes.
+    const FIELDS: &'static [FieldLayout];
+    /// The all-zero value (a valid bit pattern for every field; not necessarily a valid payload).
+    const ZEROED: Self;
+
+    /// Checks every field; see each type's `validate`.
+    fn validate(&self) -> Result<(), PayloadError>;
+
+    /// The payload's bytes, exactly as they travel through shared memory.
+    fn as_bytes(&self) -> &[u8] {
+        // SAFETY: payloads are `repr(C)` with every byte belonging to a field of an integer,
+        // float or byte-array type (no padding, asserted at compile time), so all
+        // `size_of::<Self>()` bytes are initialised.
+        unsafe { core::slice::from_raw_parts((self as *const Self).cast::<u8>(), size_of::<Self>()) }
+    }
+
+    /// Reads a payload from exactly `size_of::<Self>()` bytes (any alignment). Every bit pattern
+    /// is a value of every field type, so this cannot fail except on size; call
+    /// [`Payload::validate`] afterwards.
+    fn from_bytes(bytes: &[u8]) -> Result<Self, PayloadError> {
+        if bytes.len() != size_of::<Self>() {
+            return Err(PayloadError::Size {
+                expected: size_of::<Self>(),
+                actual: bytes.len(),
+            });
+        }
+        // SAFETY: the length is checked; every field type accepts every bit pattern.
+        Ok(unsafe { core::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) })
+    }
+}
+
+/// Declares a payload struct: `repr(C)`, `Copy`, `ZeroCopySend` with a stable type name, plus
+/// its [`Payload`] impl with a generated field table and a compile-time no-padding check.
+macro_rules! payload {
+    (
+        $(#[$meta:meta])*
+        type_name = $tn:literal;
+        pub struct $name:ident {
+            $( $(#[$fmeta:meta])* pub $field:ident : $ty:ty, )*
+        }
+    ) => {
+        $(#[$meta])*
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+        #[type_name($tn)]
+        pub struct $name {
+            $( $(#[$fmeta])* pub $field: $ty, )*
+        }
+
+        const _: () = assert!(
+            size_of::<$name>() == 0 $(+ size_of::<$ty>())*,
+            concat!(stringify!($name), " has implicit padding")
+        );
+
+        impl sealed::Sealed for $name {}
+
+        impl Payload for $name {
+            const TYPE_NAME: &'static str = $tn;
+            const FIELDS: &'static [FieldLayout] = &[
+                $( FieldLayout {
+                    name: stringify!($field),
+                    ty: stringify!($ty),
+                    offset: core::mem::offset_of!($name, $field),
+                    size: size_of::<$ty>(),
+                }, )*
+            ];
+            // SAFETY: all fields are integers, floats or byte arrays; all-zero is valid.
+            const ZEROED: Self = unsafe { core::mem::zeroed() };
+
+            fn validate(&self) -> Result<(), PayloadError> {
+                $name::validate(self)
+            }
+        }
+    };
+}
+
+/// Declares a `u32`-coded enumeration with `code`, `from_code` and `ALL`.
+macro_rules! codes {
+    (
+        $(#[$meta:meta])*
+        pub enum $name:ident { $( $(#[$vmeta:meta])* $variant:ident = $code:literal, )* }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u32)]
+        pub enum $name { $( $(#[$vmeta])* $variant = $code, )* }
+
+        impl $name {
+            /// Every value, in code order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),*];
+
+            /// The wire code.
+            pub const fn code(self) -> u32 {
+                self as u32
+            }
+
+            /// The value of a wire code, if known.
+            pub const fn from_code(code: u32) -> Option<$name> {
+                match code {
+                    $( $code => Some($name::$variant), )*
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+codes! {
+    /// `TargetUpdate::kind`: what a target is.
+    pub enum TargetKind {
+        /// A person (e.g. their nose tip).
+        Person = 1,
+        /// An object (e.g. a marker on it).
+        Object = 2,
+    }
+}
+
+codes! {
+    /// `TargetUpdate::op`: a position update or the removal of a target.
+    pub enum TargetOp {
+        /// The target is at `pos` from `t` on (`target` record).
+        Update = 1,
+        /// The target is gone (`target_gone` record).
+        Remove = 2,
+    }
+}
+
+codes! {
+    /// `ActionEvent::action`.
+    pub enum Action {
+        /// The hand first touches the object.
+        Grasp = 1,
+        /// The hand last touches the object.
+        Release = 2,
+    }
+}
+
+codes! {
+    /// `CorrectedGaze::vfoa_kind`: the visual focus of attention.
+    pub enum VfoaKind {
+        /// Not estimated (e.g. blink frame, no targets known yet).
+        Unknown = 0,
+        /// Looking at `vfoa_target`.
+        Target = 1,
+        /// Looking at no known target.
+        Aversion = 2,
+    }
+}
+
+codes! {
+    /// A calibration model code, as used in `CorrectedGaze::model`, `ModelParams::model` and the
+    /// control messages. Codes 1–5 follow the engine's `ModelKind::ALL` order.
+    pub enum ModelCode {
+        /// No model yet: the identity (uncalibrated gaze). In `ControlOp::ForceModel` requests:
+        /// back to the automatic choice.
+        None = 0,
+        /// `cst`.
+        Cst = 1,
+        /// `lin_gaze`.
+        LinGaze = 2,
+        /// `lin_gaze_reg`.
+        LinGazeReg = 3,
+        /// `lin_head_gaze`.
+        LinHeadGaze = 4,
+        /// `lin_head_gaze_reg`.
+        LinHeadGazeReg = 5,
+    }
+}
+
+impl ModelCode {
+    /// The engine's snake_case model name (`"none"` for [`ModelCode::None`]).
+    pub const fn name(self) -> &'static str {
+        match self {
+            ModelCode::None => "none",
+            ModelCode::Cst => "cst",
+            ModelCode::LinGaze => "lin_gaze",
+            ModelCode::LinGazeReg => "lin_gaze_reg",
+            ModelCode::LinHeadGaze => "lin_head_gaze",
+            ModelCode::LinHeadGazeReg => "lin_head_gaze_reg",
+        }
+    }
+
+    /// The code of a model name, if known.
+    pub fn from_name(name: &str) -> Option<ModelCode> {
+        ModelCode::ALL.iter().copied().find(|m| m.name() == name)
+    }
+}
+
+codes! {
+    /// `ControlRequest::op`.
+    pub enum ControlOp {
+        /// One page of users (from `offset`): ids, model codes, sample counts.
+        ListUsers = 1,
+        /// One user: model code, sample count and current parameters.
+        GetUser = 2,
+        /// Forget a user's samples and parameters.
+        ResetUser = 3,
+        /// Fix a user's model to `model` (1–5), or back to automatic choice (`model` = 0).
+        ForceModel = 4,
+        /// Set the refit policy of `user`, or of every user when `user` is empty.
+        SetRefitPolicy = 5,
+    }
+}
+
+codes! {
+    /// `ControlResponse::status`.
+    pub enum Status {
+        /// Done.
+        Ok = 0,
+        /// The user id is not known to the service.
+        UnknownUser = 1,
+        /// The request failed validation (the message says why).
+        InvalidRequest = 2,
+        /// The service could not do it now (e.g. a fit is running); retry later.
+        Busy = 3,
+        /// The service failed; the message says why.
+        Internal = 4,
+    }
+}
+
+/// `GazeFrame::flags` bit: the frame's gaze is unusable (blink).
+pub const GAZE_FLAG_BLINK: u32 = 1 << 0;
+/// `CorrectedGaze::flags` bit: `corrected` comes from a fitted model (not the identity).
+pub const CORRECTED_FLAG_CALIBRATED: u32 = 1 << 0;
+/// `CorrectedGaze::flags` bit: the source frame was a blink (copied from [`GAZE_FLAG_BLINK`]).
+pub const CORRECTED_FLAG_BLINK: u32 = 1 << 1;
+
+/// Users per [`ControlResponse`] page.
+pub const USER_PAGE_LEN: usize = 16;
+/// Capacity of [`ControlResponse::message`] in bytes.
+pub const MESSAGE_LEN: usize = 128;
+
+// ---------------------------------------------------------------------------------------------
+// validation helpers
+
+fn finite(field: Field, value: f64) -> Result<f64, PayloadError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(PayloadError::NotFinite { field, value })
+    }
+}
+
+fn in_range(field: Field, value: f64, lo: f64, hi: f64, range: &'static str) -> Result<(), PayloadError> {
+    finite(field, value)?;
+    if (lo..=hi).contains(&value) {
+        Ok(())
+    } else {
+        Err(PayloadError::OutOfRange { field, value, range })
+    }
+}
+
+fn time(name: &'static str, value: f64) -> Result<(), PayloadError> {
+    in_range(Field::new(name), value, 0.0, f64::INFINITY, TIME_RANGE)
+}
+
+fn angles(name: &'static str, value: &[f64; 2]) -> Result<(), PayloadError> {
+    in_range(Field::at(name, 0), value[0], -PI, PI, YAW_RANGE)?;
+    in_range(Field::at(name, 1), value[1], -FRAC_PI_2, FRAC_PI_2, PITCH_RANGE)
+}
+
+fn position(name: &'static str, value: &[f64; 3]) -> Result<(), PayloadError> {
+    for (i, &x) in value.iter().enumerate() {
+        in_range(
+            Field::at(name, i),
+            x,
+            -POSITION_BOUND,
+            POSITION_BOUND,
+            POSITION_RANGE,
+        )?;
+    }
+    Ok(())
+}
+
+fn quaternion(name: &'static str, value: &[f64; 4]) -> Result<(), PayloadError> {
+    for (i, &x) in value.iter().enumerate() {
+        finite(Field::at(name, i), x)?;
+    }
+    let norm = value.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if (norm - 1.0).abs() <= QUATERNION_NORM_TOLERANCE {
+        Ok(())
+    } else {
+        Err(PayloadError::QuaternionNorm {
+            field: Field::new(name),
+            norm,
+        })
+    }
+}
+
+fn required_id(field: Field, id: &Id) -> Result<(), PayloadError> {
+    id.check()
+        .map(|_| ())
+        .map_err(|source| PayloadError::Id { field, source })
+}
+
+fn empty_id(field: Field, id: &Id) -> Result<(), PayloadError> {
+    if id.as_bytes().iter().all(|&b| b == 0) {
+        Ok(())
+    } else {
+        Err(PayloadError::UnexpectedId {
+            field,
+            value: id.to_string(),
+        })
+    }
+}
+
+fn code<T>(name: &'static str, value: u32, from_code: fn(u32) -> Option<T>) -> Result<T, PayloadError> {
+    from_code(value).ok_or(PayloadError::UnknownCode {
+        field: Field::new(name),
+        code: value.into(),
+    })
+}
+
+fn reserved(name: &'static str, value: u64) -> Result<(), PayloadError> {
+    if value == 0 {
+        Ok(())
+    } else {
+        Err(PayloadError::Reserved {
+            field: Field::new(name),
+            value,
+        })
+    }
+}
+
+fn boolean(name: &'static str, value: u32) -> Result<bool, PayloadError> {
+    match value {
+        0 => Ok(false),
+        1 => Ok(true),
+        _ => Err(PayloadError::UnknownCode {
+            field: Field::new(name),
+            code: value.into(),
+        }),
+    }
+}
+
+fn at_most(name: &'static str, value: u32, max: usize) -> Result<usize, PayloadError> {
+    let v = value as usize;
+    if v <= max {
+        Ok(v)
+    } else {
+        Err(PayloadError::TooLarge {
+            field: Field::new(name),
+            value: value.into(),
+            max: max as u64,
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// inbound payloads (publishers → service)
+
+payload! {
+    /// One frame of the remote gaze estimator for one user (the recording's `gaze` record);
+    /// service `<prefix>/v1/gaze`. 152 bytes.
+    type_name = "gazecal::GazeFrameV1";
+    pub struct GazeFrame {
+        /// Session time in seconds (finite, ≥ 0).
+        pub t: f64,
+        /// When the source published the frame: `CLOCK_MONOTONIC` in ns (latency measurement;
+        /// not validated).
+        pub source_timestamp_ns: u64,
+        /// Frame sequence number of the source (gaps reveal loss; not validated).
+        pub sequence: u64,
+        /// User id (required).
+        pub user: Id,
+        /// Eye position in the world frame, metres (|x| ≤ 1000).
+        pub eye: [f64; 3],
+        /// Unit quaternion `[w, x, y, z]` rotating HCS into world (norm within 1 ± 0.01).
+        pub head_rot: [f64; 4],
+        /// Estimated gaze `[yaw, pitch]` in HCS, radians, uncalibrated.
+        pub gaze: [f64; 2],
+        /// Head pose `[yaw, pitch]` relative to the sensor, radians.
+        pub head: [f64; 2],
+        /// Bit 0: blink ([`GAZE_FLAG_BLINK`]); other bits must be zero.
+        pub flags: u32,
+        /// Padding; must be zero.
+        pub reserved: u32,
+    }
+}
+const _: () = assert!(size_of::<GazeFrame>() == 152);
+
+impl GazeFrame {
+    /// True when the blink flag is set.
+    pub fn is_blink(&self) -> bool {
+        self.flags & GAZE_FLAG_BLINK != 0
+    }
+
+    /// Checks `t` ≥ 0 and finite, a non-empty well-formed `user`, `eye` within bounds,
+    /// `head_rot` a unit quaternion, `gaze` and `head` yaw in [−π, π] and pitch in [−π/2, π/2],
+    /// no unknown flag bits and zero padding. Blink frames are checked like the others.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        time("t", self.t)?;
+        required_id(Field::new("user"), &self.user)?;
+        position("eye", &self.eye)?;
+        quaternion("head_rot", &self.head_rot)?;
+        angles("gaze", &self.gaze)?;
+        angles("head", &self.head)?;
+        reserved("flags", (self.flags & !GAZE_FLAG_BLINK).into())?;
+        reserved("reserved", self.reserved.into())
+    }
+}
+
+payload! {
+    /// A target's position, or its removal (the recording's `target` and `target_gone`
+    /// records); service `<prefix>/v1/targets`. 72 bytes.
+    type_name = "gazecal::TargetUpdateV1";
+    pub struct TargetUpdate {
+        /// Session time in seconds.
+        pub t: f64,
+        /// Target id (required).
+        pub id: Id,
+        /// [`TargetKind`] code; for a removal 0 (unspecified) is also accepted.
+        pub kind: u32,
+        /// [`TargetOp`] code.
+        pub op: u32,
+        /// Position in the world frame, metres (zero for a removal).
+        pub pos: [f64; 3],
+    }
+}
+const _: () = assert!(size_of::<TargetUpdate>() == 72);
+
+impl TargetUpdate {
+    /// The operation, if its code is known.
+    pub fn op(&self) -> Result<TargetOp, PayloadError> {
+        code("op", self.op, TargetOp::from_code)
+    }
+
+    /// The kind, if its code is known (`None` for an unspecified kind).
+    pub fn kind(&self) -> Result<Option<TargetKind>, PayloadError> {
+        if self.kind == 0 {
+            return Ok(None);
+        }
+        code("kind", self.kind, TargetKind::from_code).map(Some)
+    }
+
+    /// Checks `t`, `id`, known `op`, a known `kind` (required for an update) and `pos` within
+    /// bounds (also for a removal).
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        time("t", self.t)?;
+        required_id(Field::new("id"), &self.id)?;
+        let op = self.op()?;
+        let kind = self.kind()?;
+        if op == TargetOp::Update && kind.is_none() {
+            return Err(PayloadError::UnknownCode {
+                field: Field::new("kind"),
+                code: 0,
+            });
+        }
+        position("pos", &self.pos)
+    }
+}
+
+payload! {
+    /// A change of speaking status (the recording's `speech` record); service
+    /// `<prefix>/v1/speech`. 48 bytes.
+    type_name = "gazecal::SpeechEventV1";
+    pub struct SpeechEvent {
+        /// Session time in seconds.
+        pub t: f64,
+        /// Person id (required).
+        pub id: Id,
+        /// 1 = started speaking, 0 = stopped.
+        pub speaking: u8,
+        /// Padding; must be zero.
+        pub reserved: [u8; 7],
+    }
+}
+const _: () = assert!(size_of::<SpeechEvent>() == 48);
+
+impl SpeechEvent {
+    /// Checks `t`, `id`, `speaking` ∈ {0, 1} and zero padding.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        time("t", self.t)?;
+        required_id(Field::new("id"), &self.id)?;
+        boolean("speaking", self.speaking.into())?;
+        let pad = self
+            .reserved
+            .iter()
+            .fold(0u64, |acc, &b| (acc << 8) | u64::from(b));
+        reserved("reserved", pad)
+    }
+}
+
+payload! {
+    /// A grasp or release (the recording's `action` record); service `<prefix>/v1/actions`.
+    /// 104 bytes.
+    type_name = "gazecal::ActionEventV1";
+    pub struct ActionEvent {
+        /// Session time in seconds.
+        pub t: f64,
+        /// User id (required).
+        pub user: Id,
+        /// Object id (required).
+        pub object: Id,
+        /// [`Action`] code.
+        pub action: u32,
+        /// 1 when `pos` is given, 0 when the object's own position is to be used.
+        pub has_pos: u32,
+        /// Where it happens in the world frame, metres (zero without `has_pos`).
+        pub pos: [f64; 3],
+    }
+}
+const _: () = assert!(size_of::<ActionEvent>() == 104);
+
+impl ActionEvent {
+    /// The action, if its code is known.
+    pub fn action(&self) -> Result<Action, PayloadError> {
+        code("action", self.action, Action::from_code)
+    }
+
+    /// `pos` when `has_pos` is 1.
+    pub fn pos(&self) -> Option<[f64; 3]> {
+        (self.has_pos == 1).then_some(self.pos)
+    }
+
+    /// Checks `t`, `user`, `object`, known `action`, `has_pos` ∈ {0, 1} and `pos` within bounds.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        time("t", self.t)?;
+        required_id(Field::new("user"), &self.user)?;
+        required_id(Field::new("object"), &self.object)?;
+        self.action()?;
+        boolean("has_pos", self.has_pos)?;
+        position("pos", &self.pos)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// outbound payloads (service → consumers)
+
+payload! {
+    /// The service's output for one gaze frame; service `<prefix>/v1/corrected`. 160 bytes.
+    type_name = "gazecal::CorrectedGazeV1";
+    pub struct CorrectedGaze {
+        /// Session time of the frame, seconds.
+        pub t: f64,
+        /// `GazeFrame::source_timestamp_ns`, copied.
+        pub source_timestamp_ns: u64,
+        /// `GazeFrame::sequence`, copied.
+        pub sequence: u64,
+        /// User id.
+        pub user: Id,
+        /// The frame's uncalibrated gaze `[yaw, pitch]`, radians.
+        pub raw_gaze: [f64; 2],
+        /// Corrected gaze `[yaw, pitch]`, radians (the service wraps yaw into [−π, π] and clamps
+        /// pitch to [−π/2, π/2]).
+        pub corrected: [f64; 2],
+        /// The VFOA target when `vfoa_kind` is target, else empty.
+        pub vfoa_target: Id,
+        /// [`VfoaKind`] code.
+        pub vfoa_kind: u32,
+        /// [`ModelCode`] of the model that corrected it (0: none, identity).
+        pub model: u32,
+        /// Samples in the user's calibration set when the model was fitted.
+        pub sample_count: u32,
+        /// [`CORRECTED_FLAG_CALIBRATED`], [`CORRECTED_FLAG_BLINK`]; other bits zero.
+        pub flags: u32,
+        /// When the service received the frame, `CLOCK_MONOTONIC` ns.
+        pub receive_ns: u64,
+        /// When the service published this, `CLOCK_MONOTONIC` ns.
+        pub publish_ns: u64,
+        /// `ModelParams::generation` of the parameters used (0: none).
+        pub params_generation: u64,
+    }
+}
+const _: () = assert!(size_of::<CorrectedGaze>() == 160);
+
+impl CorrectedGaze {
+    /// The VFOA kind, if its code is known.
+    pub fn vfoa_kind(&self) -> Result<VfoaKind, PayloadError> {
+        code("vfoa_kind", self.vfoa_kind, VfoaKind::from_code)
+    }
+
+    /// The model, if its code is known.
+    pub fn model(&self) -> Result<ModelCode, PayloadError> {
+        code("model", self.model, ModelCode::from_code)
+    }
+
+    /// True when the calibrated flag is set.
+    pub fn is_calibrated(&self) -> bool {
+        self.flags & CORRECTED_FLAG_CALIBRATED != 0
+    }
+
+    /// Checks `t`, `user`, both gaze pairs in range, `vfoa_target` present exactly when
+    /// `vfoa_kind` is target, known codes and no unknown flag bits.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        time("t", self.t)?;
+        required_id(Field::new("user"), &self.user)?;
+        angles("raw_gaze", &self.raw_gaze)?;
+        angles("corrected", &self.corrected)?;
+        match self.vfoa_kind()? {
+            VfoaKind::Target => required_id(Field::new("vfoa_target"), &self.vfoa_target)?,
+            VfoaKind::Aversion | VfoaKind::Unknown => empty_id(Field::new("vfoa_target"), &self.vfoa_target)?,
+        }
+        self.model()?;
+        let known = CORRECTED_FLAG_CALIBRATED | CORRECTED_FLAG_BLINK;
+        reserved("flags", (self.flags & !known).into())
+    }
+}
+
+payload! {
+    /// A user's current calibration parameters, `ĝ' = A g + B h + c`; service
+    /// `<prefix>/v1/params` (published with history, so a late consumer gets the latest ones
+    /// and can correct gaze itself without a second hop). 136 bytes.
+    type_name = "gazecal::ModelParamsV1";
+    pub struct ModelParams {
+        /// User id.
+        pub user: Id,
+        /// [`ModelCode`]; 0 (none) means the identity, e.g. after a reset.
+        pub model: u32,
+        /// Samples in the calibration set at the fit.
+        pub sample_count: u32,
+        /// Rows `[a11 a12 b11 b12 c1, a21 a22 b21 b22 c2]` (engine `Params::to_rows`).
+        pub params: [f64; 10],
+        /// Increases by one with every new fit or reset of this user.
+        pub generation: u64,
+        /// Session time of the fit, seconds.
+        pub t_fit: f64,
+    }
+}
+const _: () = assert!(size_of::<ModelParams>() == 136);
+
+impl ModelParams {
+    /// Identity parameters (`A = I`, `B = 0`, `c = 0`, model none) for `user`.
+    pub fn identity(user: Id) -> ModelParams {
+        ModelParams {
+            user,
+            params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            ..ModelParams::ZEROED
+        }
+    }
+
+    /// The parameters as the engine's rows `[[a11 a12 b11 b12 c1], [a21 a22 b21 b22 c2]]`.
+    pub fn rows(&self) -> [[f64; 5]; 2] {
+        let p = &self.params;
+        [[p[0], p[1], p[2], p[3], p[4]], [p[5], p[6], p[7], p[8], p[9]]]
+    }
+
+    /// Sets the parameters from the engine's rows.
+    pub fn set_rows(&mut self, rows: [[f64; 5]; 2]) {
+        self.params[..5].copy_from_slice(&rows[0]);
+        self.params[5..].copy_from_slice(&rows[1]);
+    }
+
+    /// The corrected gaze `A g + B h + c` for raw gaze `g` and head pose `h` (`[yaw, pitch]`),
+    /// what a consumer applying the correction itself computes.
+    pub fn apply(&self, g: [f64; 2], h: [f64; 2]) -> [f64; 2] {
+        let r = self.rows();
+        let axis = |r: &[f64; 5]| r[0] * g[0] + r[1] * g[1] + r[2] * h[0] + r[3] * h[1] + r[4];
+        [axis(&r[0]), axis(&r[1])]
+    }
+
+    /// The model, if its code is known.
+    pub fn model(&self) -> Result<ModelCode, PayloadError> {
+        code("model", self.model, ModelCode::from_code)
+    }
+
+    /// Checks `user`, a known `model`, finite `params` and `t_fit` ≥ 0.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        required_id(Field::new("user"), &self.user)?;
+        self.model()?;
+        for (i, &p) in self.params.iter().enumerate() {
+            finite(Field::at("params", i), p)?;
+        }
+        time("t_fit", self.t_fit)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// control (request-response, service `<prefix>/v1/control`)
+
+payload! {
+    /// A control request to the service. 64 bytes.
+    type_name = "gazecal::ControlRequestV1";
+    pub struct ControlRequest {
+        /// Chosen by the client, echoed in the response (logging, correlation).
+        pub request_id: u64,
+        /// [`ControlOp`] code.
+        pub op: u32,
+        /// [`ModelCode`] for `ForceModel` (0: back to automatic choice); else 0.
+        pub model: u32,
+        /// The user; required for `GetUser`, `ResetUser`, `ForceModel`; empty = every user for
+        /// `SetRefitPolicy`; empty for `ListUsers`.
+        pub user: Id,
+        /// `ListUsers`: index of the first user of the page.
+        pub offset: u32,
+        /// `SetRefitPolicy`: refit after this many new samples (0: no count trigger).
+        pub refit_every_samples: u32,
+        /// `SetRefitPolicy`: refit after this many seconds (0: no time trigger). With both
+        /// triggers 0 the service refits on every new sample.
+        pub refit_every_seconds: f64,
+    }
+}
+const _: () = assert!(size_of::<ControlRequest>() == 64);
+
+impl ControlRequest {
+    /// A request with `op` and everything else zero.
+    pub fn new(op: ControlOp) -> ControlRequest {
+        ControlRequest {
+            op: op.code(),
+            ..ControlRequest::ZEROED
+        }
+    }
+
+    /// The operation, if its code is known.
+    pub fn op(&self) -> Result<ControlOp, PayloadError> {
+        code("op", self.op, ControlOp::from_code)
+    }
+
+    /// Checks a known `op`, the `user` rule of that op, a known `model` (non-zero only for
+    /// `ForceModel`) and `refit_every_seconds` finite and ≥ 0.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        let op = self.op()?;
+        let user = Field::new("user");
+        match op {
+            ControlOp::ListUsers => empty_id(user, &self.user)?,
+            ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel => {
+                required_id(user, &self.user)?
+            }
+            ControlOp::SetRefitPolicy => {
+                if !self.user.is_empty() {
+                    required_id(user, &self.user)?;
+                } else {
+                    empty_id(user, &self.user)?;
+                }
+            }
+        }
+        let model = code("model", self.model, ModelCode::from_code)?;
+        if op != ControlOp::ForceModel && model != ModelCode::None {
+            return Err(PayloadError::UnknownCode {
+                field: Field::new("model"),
+                code: self.model.into(),
+            });
+        }
+        in_range(
+            Field::new("refit_every_seconds"),
+            self.refit_every_seconds,
+            0.0,
+            f64::INFINITY,
+            TIME_RANGE,
+        )
+    }
+}
+
+payload! {
+    /// The service's answer to a [`ControlRequest`]. 936 bytes.
+    type_name = "gazecal::ControlResponseV1";
+    pub struct ControlResponse {
+        /// `ControlRequest::request_id`, echoed.
+        pub request_id: u64,
+        /// `ControlRequest::op`, echoed.
+        pub op: u32,
+        /// [`Status`] code.
+        pub status: u32,
+        /// Users known to the service (`ListUsers`).
+        pub total: u32,
+        /// Valid entries in `users`, `models`, `sample_counts` (≤ 16).
+        pub count: u32,
+        /// `ListUsers`: offset of the next page; 0 when this is the last page.
+        pub next_offset: u32,
+        /// Bytes used in `message` (≤ 128).
+        pub message_len: u32,
+        /// Human-readable UTF-8 detail (errors), not NUL-terminated; see `message_len`.
+        pub message: [u8; 128],
+        /// User ids of this page (`count` valid, the rest empty).
+        pub users: [Id; 16],
+        /// Their [`ModelCode`]s.
+        pub models: [u32; 16],
+        /// Their calibration-set sizes.
+        pub sample_counts: [u32; 16],
+        /// `GetUser`: the user's current parameters (else zero).
+        pub params: ModelParams,
+    }
+}
+const _: () = assert!(size_of::<ControlResponse>() == 936);
+
+impl ControlResponse {
+    /// A response to `request` with `status` and nothing else.
+    pub fn reply(request: &ControlRequest, status: Status) -> ControlResponse {
+        ControlResponse {
+            request_id: request.request_id,
+            op: request.op,
+            status: status.code(),
+            ..ControlResponse::ZEROED
+        }
+    }
+
+    /// The status, if its code is known.
+    pub fn status(&self) -> Result<Status, PayloadError> {
+        code("status", self.status, Status::from_code)
+    }
+
+    /// Sets the message, cut at a character boundary to at most 128 bytes.
+    pub fn set_message(&mut self, text: &str) {
+        let mut end = text.len().min(MESSAGE_LEN);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.message = [0; MESSAGE_LEN];
+        self.message[..end].copy_from_slice(&text.as_bytes()[..end]);
+        self.message_len = end as u32;
+    }
+
+    /// The message text.
+    pub fn message(&self) -> Result<&str, PayloadError> {
+        let len = at_most("message_len", self.message_len, MESSAGE_LEN)?;
+        core::str::from_utf8(&self.message[..len]).map_err(|e| PayloadError::InvalidUtf8 {
+            field: Field::new("message"),
+            valid_up_to: e.valid_up_to(),
+        })
+    }
+
+    /// Appends a user to the page; returns false when the page is full.
+    pub fn push_user(&mut self, user: Id, model: ModelCode, sample_count: u32) -> bool {
+        let i = self.count as usize;
+        if i >= USER_PAGE_LEN {
+            return false;
+        }
+        self.users[i] = user;
+        self.models[i] = model.code();
+        self.sample_counts[i] = sample_count;
+        self.count += 1;
+        true
+    }
+
+    /// The valid page entries `(user, model code, sample count)`; at most 16.
+    pub fn entries(&self) -> impl Iterator<Item = (Id, u32, u32)> + '_ {
+        let n = (self.count as usize).min(USER_PAGE_LEN);
+        (0..n).map(|i| (self.users[i], self.models[i], self.sample_counts[i]))
+    }
+
+    /// Checks known `op` and `status`, `count` ≤ 16, the message, the `count` entries (ids
+    /// required, known model codes), empty unused entries and, when `params` is non-zero, the
+    /// parameters.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        code("op", self.op, ControlOp::from_code)?;
+        self.status()?;
+        let n = at_most("count", self.count, USER_PAGE_LEN)?;
+        self.message()?;
+        for (i, user) in self.users.iter().enumerate() {
+            if i < n {
+                required_id(Field::at("users", i), user)?;
+                if ModelCode::from_code(self.models[i]).is_none() {
+                    return Err(PayloadError::UnknownCode {
+                        field: Field::at("models", i),
+                        code: self.models[i].into(),
+                    });
+                }
+            } else {
+                empty_id(Field::at("users", i), user)?;
+            }
+        }
+        if self.params != ModelParams::ZEROED {
+            self.params.validate().map_err(|e| {
+                e.map_field(|f| match f.name {
+                    "user" => Field {
+                        name: "params.user",
+                        ..f
+                    },
+                    "model" => Field {
+                        name: "params.model",
+                        ..f
+                    },
+                    "params" => Field {
+                        name: "params.params",
+                        ..f
+                    },
+                    "t_fit" => Field {
+                        name: "params.t_fit",
+                        ..f
+                    },
+                    _ => f,
+                })
+            })?;
+        }
+        Ok(())
+    }
+}
