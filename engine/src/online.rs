@@ -300,6 +300,18 @@ impl<R: Rng> OnlineCalibrator<R> {
         &self.config
     }
 
+    /// Switches to another model choice; the next due refit uses it.
+    pub fn set_model(&mut self, model: ModelChoice) {
+        self.config.model = model;
+        self.selector.reset();
+    }
+
+    /// Switches to another refit policy, starting a fresh schedule.
+    pub fn set_refit_policy(&mut self, policy: RefitPolicy) {
+        self.config.refit = policy;
+        self.schedule = RefitSchedule::new(policy);
+    }
+
     /// Forgets all samples and the fit (a user reset).
     pub fn reset(&mut self) {
         self.set.clear();
