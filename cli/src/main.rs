@@ -1,8 +1,14 @@
 //! `gazecal`: the command line of the gazecal project.
 
+mod bar;
+mod convert;
 mod demo;
+mod eval;
+mod priors;
+mod simulate;
 
 use clap::{Parser, Subcommand};
+use std::process::ExitCode;
 
 /// Online, session-free calibration of remote gaze estimators from
 /// conversation and manipulation attention priors.
@@ -23,9 +29,25 @@ enum Command {
     /// each offline and online with every model and the automatic choice,
     /// and prints the angular error and VFOA accuracy against the truth.
     Demo(demo::DemoArgs),
+    /// Score calibration on session recordings (spec/eval-json-v1.md).
+    ///
+    /// Rows: the uncalibrated baseline, then every model fitted on the
+    /// annotated targets (oracle) and on the weak labels of the attention
+    /// priors (prior). A table by default; `--json` prints one JSON document
+    /// on stdout. Reads .jsonl / .jsonl.gz session recordings and idiap-txt
+    /// (.txt) files.
+    Eval(eval::EvalArgs),
+    /// Write a simulated session recording (gzip when FILE ends in .gz).
+    Simulate(simulate::SimulateArgs),
+    /// Convert idiap-txt files (one subject each) into one session recording.
+    Convert(convert::ConvertArgs),
+    /// Labelling statistics of the priors (paper Fig. 7–8): precision of the
+    /// weak labels against the annotation and the share of frames kept,
+    /// with and without the physical and gaze-cue constraints.
+    Priors(priors::PriorsArgs),
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -33,7 +55,19 @@ fn main() -> anyhow::Result<()> {
         )
         .with_writer(std::io::stderr)
         .init();
-    match Cli::parse().command {
+    let outcome = match Cli::parse().command {
         Command::Demo(args) => demo::run(&args),
+        Command::Eval(args) => eval::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Convert(args) => convert::run(&args),
+        Command::Priors(args) => priors::run(&args),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the context chain joined by ": ".
+            eprintln!("gazecal: error: {e:#}");
+            ExitCode::FAILURE
+        }
     }
 }

@@ -1,0 +1,88 @@
+//! Wall time of `gazecal eval` on a 10-minute four-person meeting (4 users ×
+//! 18 000 frames): every row offline, and online with N_max = 1000 and a
+//! refit every second of session time. Prints the median of a few runs.
+//!
+//! `cargo bench -p gazecal-benches --bench eval` (`-- --quick` for one run
+//! of each).
+
+use gazecal_engine::RefitPolicy;
+use gazecal_eval::{evaluate, EvalConfig, Mode, NoProgress};
+use gazecal_recording::RecordingWriter;
+use gazecal_simulator::{header, simulate, Scenario};
+use std::path::PathBuf;
+use std::time::Instant;
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
+fn time(name: &str, runs: usize, path: &PathBuf, config: &EvalConfig) {
+    let mut walls = Vec::new();
+    let mut phases = Vec::new();
+    for _ in 0..runs {
+        let started = Instant::now();
+        let evaluation = match evaluate(std::slice::from_ref(path), config, &NoProgress) {
+            Ok(e) => e,
+            Err(e) => {
+                eprintln!("{name}: {e}");
+                std::process::exit(1);
+            }
+        };
+        walls.push(started.elapsed().as_secs_f64());
+        phases = evaluation.report.timings.clone();
+    }
+    let phases: Vec<String> = phases.iter().map(|(p, t)| format!("{p} {t:.3}")).collect();
+    println!(
+        "{name:<40} median {:>7.3} s over {runs} runs (min {:.3}, max {:.3}); last run: {}",
+        median(walls.clone()),
+        walls.iter().copied().fold(f64::INFINITY, f64::min),
+        walls.iter().copied().fold(0.0, f64::max),
+        phases.join(", ")
+    );
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let dir = match tempfile::tempdir() {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("temporary directory: {e}");
+            std::process::exit(1);
+        }
+    };
+    let path = dir.path().join("meeting4-600s.jsonl");
+    let started = Instant::now();
+    let written = RecordingWriter::create(&path).and_then(|mut w| {
+        w.write_header(&header(Scenario::Meeting4, 1, Some(600.0)))?;
+        simulate(Scenario::Meeting4, 1, Some(600.0), &mut |r| w.write(&r))?;
+        w.finish().map(|_| ())
+    });
+    if let Err(e) = written {
+        eprintln!("simulating: {e}");
+        std::process::exit(1);
+    }
+    println!(
+        "simulated meeting4 600 s to {} in {:.2} s",
+        path.display(),
+        started.elapsed().as_secs_f64()
+    );
+    let runs = if quick { 1 } else { 5 };
+    let offline = EvalConfig::default();
+    time("eval offline, all rows", runs, &path, &offline);
+    let online = EvalConfig {
+        mode: Mode::Online,
+        nmax: Some(1000),
+        refit: RefitPolicy {
+            every_samples: None,
+            every_seconds: Some(1.0),
+        },
+        ..EvalConfig::default()
+    };
+    time(
+        "eval online, all rows, nmax 1000, 1 s",
+        if quick { 1 } else { 3 },
+        &path,
+        &online,
+    );
+}

@@ -1,0 +1,412 @@
+//! The calibration thread's state: streams aligned by time, the session
+//! adapter shared with `gazecal eval`, one online calibrator per user, and
+//! parameter updates for the IPC thread.
+//!
+//! Everything here is deterministic given the aligned input: the same
+//! recording gives the same labels, refits and parameters as
+//! `gazecal eval --mode online`, which is what ordered serving publishes.
+//! Wall time enters only through the `now` arguments (stream alignment).
+
+use crate::align::{Aligner, Stream, Timed};
+use crate::config::{ServiceConfig, Serving};
+use crate::convert::{action_record, gaze_record, speech_record, target_record};
+use crate::messages::{Inbound, Outbound};
+use crate::registry::SlotRef;
+use gazecal_engine::geometry::Angles;
+use gazecal_engine::prior::{Labelled, UserFrame};
+use gazecal_engine::vfoa::estimate_vfoa;
+use gazecal_engine::{
+    angles, seeded_rng, EngineRng, ModelChoice, ModelKind, OnlineCalibrator, RefitPolicy, TargetId,
+    TargetView, Vfoa,
+};
+use gazecal_eval::protocol::{task_seed, Method, Row};
+use gazecal_eval::session::{LabelSource, SessionAdapter, SessionSink};
+use gazecal_ipc_types::{
+    ActionEvent, ControlOp, ControlRequest, CorrectedGaze, GazeFrame, Id, ModelCode, ModelParams, Payload,
+    SpeechEvent, TargetUpdate, VfoaKind, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
+};
+use std::collections::HashMap;
+
+/// An input record waiting for alignment.
+#[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
+pub enum Item {
+    /// A frame with its slot and receive time.
+    Frame(GazeFrame, SlotRef, u64),
+    /// A target update.
+    Target(TargetUpdate),
+    /// A speech change.
+    Speech(SpeechEvent),
+    /// A grasp or release.
+    Action(ActionEvent),
+}
+
+impl Timed for Item {
+    fn t(&self) -> f64 {
+        match self {
+            Item::Frame(f, ..) => f.t,
+            Item::Target(u) => u.t,
+            Item::Speech(s) => s.t,
+            Item::Action(a) => a.t,
+        }
+    }
+}
+
+/// Counters of what the calibration thread refused or lost.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CalibStats {
+    /// Records dropped because a stream's queue was full.
+    pub queue_full: u64,
+    /// Records refused because their stream went back in time.
+    pub out_of_order: u64,
+    /// Records inconsistent with the session (e.g. an action on an unknown
+    /// object).
+    pub session_errors: u64,
+    /// Successful refits.
+    pub refits: u64,
+    /// Refits that failed (not enough data, degenerate); the previous
+    /// parameters stayed in use.
+    pub failed_refits: u64,
+}
+
+/// One user's calibration.
+#[derive(Debug)]
+struct UserCalibration {
+    calibrator: OnlineCalibrator<EngineRng>,
+    generation: u64,
+}
+
+/// The calibration thread's state (see the module doc).
+#[derive(Debug)]
+pub struct Calibration {
+    config: ServiceConfig,
+    aligner: Aligner<Item>,
+    adapter: SessionAdapter,
+    /// Indexed like the adapter's users (order of first aligned frame).
+    users: Vec<UserCalibration>,
+    /// Their names, same index.
+    names: Vec<String>,
+    /// Slot of each user name currently served.
+    slots: HashMap<String, SlotRef>,
+    stats: CalibStats,
+    threshold: f64,
+}
+
+impl Calibration {
+    /// Fresh state for `config`.
+    pub fn new(config: ServiceConfig) -> Self {
+        Calibration {
+            aligner: Aligner::new(config.align_capacity, config.align_max_lag_s),
+            adapter: SessionAdapter::new(config.labels),
+            users: Vec::new(),
+            names: Vec::new(),
+            slots: HashMap::new(),
+            stats: CalibStats::default(),
+            threshold: config.vfoa_threshold_deg.to_radians(),
+            config,
+        }
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> CalibStats {
+        self.stats
+    }
+
+    /// Records waiting for alignment.
+    pub fn pending(&self) -> usize {
+        self.aligner.pending()
+    }
+
+    /// Handles one message from the IPC thread received at wall time `now`
+    /// (seconds on any monotonic clock), then releases what alignment
+    /// allows; `out` receives parameter updates and ordered corrections.
+    pub fn handle(&mut self, message: Inbound, now: f64, out: &mut impl FnMut(Outbound)) {
+        let queued = match message {
+            Inbound::Frame {
+                frame,
+                slot,
+                receive_ns,
+            } => self
+                .aligner
+                .push(Stream::Gaze, Item::Frame(frame, slot, receive_ns), now),
+            Inbound::Target(u) => self.aligner.push(Stream::Targets, Item::Target(u), now),
+            Inbound::Speech(s) => self.aligner.push(Stream::Speech, Item::Speech(s), now),
+            Inbound::Action(a) => self.aligner.push(Stream::Actions, Item::Action(a), now),
+            Inbound::Joined { slot, user } => {
+                if let Ok(name) = user.as_str() {
+                    self.slots.insert(name.to_owned(), slot);
+                    // A returning user keeps their calibration: republish it.
+                    if let Some(index) = self.adapter.user(name) {
+                        self.publish_params(index, name, slot, out);
+                    }
+                }
+                Ok(())
+            }
+            Inbound::Left { user, .. } => {
+                if let Ok(name) = user.as_str() {
+                    self.slots.remove(name);
+                }
+                Ok(())
+            }
+            Inbound::Control(request) => {
+                self.control(&request);
+                Ok(())
+            }
+        };
+        if let Err(e) = queued {
+            match e {
+                crate::align::AlignError::QueueFull { .. } => self.stats.queue_full += 1,
+                crate::align::AlignError::OutOfOrder { .. } => self.stats.out_of_order += 1,
+            }
+            tracing::debug!("{e}");
+        }
+        self.pump(now, out);
+    }
+
+    /// Releases what alignment allows at wall time `now` without new input
+    /// (a silent stream stops holding the others back after the lag).
+    pub fn tick(&mut self, now: f64, out: &mut impl FnMut(Outbound)) {
+        self.pump(now, out);
+    }
+
+    /// Releases every queued record regardless of lag (end of input).
+    pub fn flush(&mut self, out: &mut impl FnMut(Outbound)) {
+        self.pump(f64::INFINITY, out);
+    }
+
+    fn pump(&mut self, now: f64, out: &mut impl FnMut(Outbound)) {
+        while let Some((_, item)) = self.aligner.pop(now) {
+            self.process(item, out);
+        }
+    }
+
+    fn process(&mut self, item: Item, out: &mut impl FnMut(Outbound)) {
+        let record = match &item {
+            Item::Frame(f, ..) => gaze_record(f),
+            Item::Target(u) => target_record(u),
+            Item::Speech(s) => speech_record(s),
+            Item::Action(a) => action_record(a),
+        };
+        let Ok(record) = record else {
+            self.stats.session_errors += 1;
+            return;
+        };
+        let current = match item {
+            Item::Frame(frame, slot, receive_ns) => Some((frame, slot, receive_ns)),
+            _ => None,
+        };
+        let mut sink = Sink {
+            config: &self.config,
+            users: &mut self.users,
+            names: &mut self.names,
+            current,
+            threshold: self.threshold,
+            refitted: None,
+            corrected: None,
+            stats: &mut self.stats,
+        };
+        if let Err(e) = self.adapter.push(&record, &mut sink) {
+            self.stats.session_errors += 1;
+            tracing::debug!("session: {e}");
+            return;
+        }
+        let (refitted, corrected) = (sink.refitted, sink.corrected);
+        if let Some(mut c) = corrected {
+            if let Some(vfoa) = c.1 {
+                c.0.vfoa_target = Id::new(self.adapter.interner().name(vfoa)).unwrap_or(Id::EMPTY);
+            }
+            out(Outbound::Corrected(c.0));
+        }
+        if let Some(user) = refitted {
+            if let Some(name) = self.names.get(user) {
+                if let Some(slot) = self.slots.get(name).copied() {
+                    self.publish_params(user, name, slot, out);
+                }
+            }
+        }
+    }
+
+    fn publish_params(&self, user: usize, name: &str, slot: SlotRef, out: &mut impl FnMut(Outbound)) {
+        let Some(cal) = self.users.get(user) else { return };
+        let Some(fit) = cal.calibrator.current() else {
+            return;
+        };
+        let Ok(id) = Id::new(name) else { return };
+        let mut params = ModelParams::identity(id);
+        params.set_rows(fit.params.to_rows());
+        params.model = model_code(fit.model).code();
+        params.sample_count = cal.calibrator.set().len() as u32;
+        params.generation = cal.generation;
+        out(Outbound::Params { slot, params });
+    }
+
+    fn control(&mut self, request: &ControlRequest) {
+        let Ok(op) = request.op() else { return };
+        let everyone = request.user.as_str().map_or(true, str::is_empty);
+        let targets: Vec<usize> = if everyone {
+            (0..self.users.len()).collect()
+        } else {
+            request
+                .user
+                .as_str()
+                .ok()
+                .and_then(|name| self.adapter.user(name))
+                .into_iter()
+                .collect()
+        };
+        for index in targets {
+            let Some(cal) = self.users.get_mut(index) else {
+                continue;
+            };
+            match op {
+                ControlOp::ResetUser => cal.calibrator.reset(),
+                ControlOp::ForceModel => {
+                    let choice = ModelCode::from_code(request.model)
+                        .and_then(model_kind)
+                        .map_or(ModelChoice::Auto, ModelChoice::Fixed);
+                    cal.calibrator.set_model(choice);
+                }
+                ControlOp::SetRefitPolicy => cal.calibrator.set_refit_policy(RefitPolicy {
+                    every_samples: (request.refit_every_samples > 0).then_some(request.refit_every_samples),
+                    every_seconds: (request.refit_every_seconds > 0.0).then_some(request.refit_every_seconds),
+                }),
+                _ => {}
+            }
+        }
+    }
+}
+
+/// The session adapter's callbacks during one record.
+struct Sink<'a> {
+    config: &'a ServiceConfig,
+    users: &'a mut Vec<UserCalibration>,
+    names: &'a mut Vec<String>,
+    current: Option<(GazeFrame, SlotRef, u64)>,
+    threshold: f64,
+    /// A user whose parameters changed during this record.
+    refitted: Option<usize>,
+    /// The ordered correction of this record's frame, with its VFOA target.
+    corrected: Option<(CorrectedGaze, Option<TargetId>)>,
+    stats: &'a mut CalibStats,
+}
+
+impl SessionSink for Sink<'_> {
+    fn user_added(&mut self, user: usize, _id: TargetId, name: &str) {
+        if self.names.len() <= user {
+            self.names.resize(user + 1, String::new());
+        }
+        self.names[user] = name.to_owned();
+        let row = Row {
+            method: Method::Prior,
+            model: Some(self.config.online.model),
+        };
+        let seed = task_seed(self.config.seed, 0, user, &row);
+        while self.users.len() <= user {
+            self.users.push(UserCalibration {
+                calibrator: OnlineCalibrator::new(self.config.online, seeded_rng(seed)),
+                generation: 0,
+            });
+        }
+    }
+
+    fn frame(&mut self, user: usize, frame: &UserFrame, targets: &[TargetView]) {
+        let Some(cal) = self.users.get_mut(user) else {
+            return;
+        };
+        if let Some(outcome) = cal.calibrator.refit_if_due(frame.t) {
+            match outcome {
+                Ok(_) => {
+                    cal.generation += 1;
+                    self.stats.refits += 1;
+                    self.refitted = Some(user);
+                }
+                Err(_) => self.stats.failed_refits += 1,
+            }
+        }
+        if self.config.serving != Serving::Ordered {
+            return;
+        }
+        let Some((source, _, receive_ns)) = self.current else {
+            return;
+        };
+        let corrected = cal.calibrator.correct(frame.gaze, frame.head);
+        let gaze = corrected.unwrap_or(frame.gaze);
+        let vfoa = estimate_vfoa(gaze, targets, self.threshold);
+        let fit = cal.calibrator.current();
+        let mut c = corrected_frame(&source, gaze, receive_ns);
+        c.vfoa_kind = match vfoa {
+            Vfoa::Target(_) => VfoaKind::Target.code(),
+            Vfoa::Aversion => VfoaKind::Aversion.code(),
+        };
+        c.model = fit.map_or(ModelCode::None, |f| model_code(f.model)).code();
+        c.sample_count = cal.calibrator.set().len() as u32;
+        c.flags = if corrected.is_some() {
+            CORRECTED_FLAG_CALIBRATED
+        } else {
+            0
+        } | if frame.blink { CORRECTED_FLAG_BLINK } else { 0 };
+        c.params_generation = cal.generation;
+        let target = match vfoa {
+            Vfoa::Target(id) => Some(id),
+            Vfoa::Aversion => None,
+        };
+        self.corrected = Some((c, target));
+    }
+
+    fn label(&mut self, user: usize, label: &Labelled, _source: LabelSource) {
+        if let Some(cal) = self.users.get_mut(user) {
+            // Labels are finite (the adapter's frames were validated).
+            let _ = cal.calibrator.add_sample(label.sample);
+        }
+    }
+}
+
+/// A corrected-gaze payload for `source` with gaze `gaze` (wrapped into the
+/// valid ranges).
+pub fn corrected_frame(source: &GazeFrame, gaze: Angles, receive_ns: u64) -> CorrectedGaze {
+    let mut c = <CorrectedGaze as Payload>::ZEROED;
+    c.t = source.t;
+    c.source_timestamp_ns = source.source_timestamp_ns;
+    c.sequence = source.sequence;
+    c.user = source.user;
+    c.raw_gaze = source.gaze;
+    c.corrected = wrap(gaze);
+    c.vfoa_kind = VfoaKind::Unknown.code();
+    c.receive_ns = receive_ns;
+    c
+}
+
+/// Yaw wrapped into [−π, π], pitch clamped to [−π/2, π/2].
+pub fn wrap(a: Angles) -> [f64; 2] {
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
+    let yaw = (a.x + PI).rem_euclid(TAU) - PI;
+    [yaw, a.y.clamp(-FRAC_PI_2, FRAC_PI_2)]
+}
+
+/// The wire code of a model.
+pub fn model_code(model: ModelKind) -> ModelCode {
+    match model {
+        ModelKind::Cst => ModelCode::Cst,
+        ModelKind::LinGaze => ModelCode::LinGaze,
+        ModelKind::LinGazeReg => ModelCode::LinGazeReg,
+        ModelKind::LinHeadGaze => ModelCode::LinHeadGaze,
+        ModelKind::LinHeadGazeReg => ModelCode::LinHeadGazeReg,
+    }
+}
+
+/// The model of a wire code (`None` for "no model").
+pub fn model_kind(code: ModelCode) -> Option<ModelKind> {
+    match code {
+        ModelCode::None => None,
+        ModelCode::Cst => Some(ModelKind::Cst),
+        ModelCode::LinGaze => Some(ModelKind::LinGaze),
+        ModelCode::LinGazeReg => Some(ModelKind::LinGazeReg),
+        ModelCode::LinHeadGaze => Some(ModelKind::LinHeadGaze),
+        ModelCode::LinHeadGazeReg => Some(ModelKind::LinHeadGazeReg),
+    }
+}
+
+/// `angles` re-exported for the IPC thread's scene.
+pub fn to_angles(a: [f64; 2]) -> Angles {
+    angles(a[0], a[1])
+}

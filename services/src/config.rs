@@ -1,0 +1,275 @@
+//! The configuration of the service (one TOML file; every field optional,
+//! defaults below). `gazecal config default` prints [`DEFAULT_TOML`], which a
+//! test keeps equal to [`ServiceConfig::default`].
+
+use gazecal_engine::prior::LabelConfig;
+use gazecal_engine::{ModelChoice, OnlineConfig};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// How a waiting thread wakes up when a sample arrives.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "policy")]
+pub enum WakePolicy {
+    /// Sleep on an iceoryx2 event until a publisher notifies: no CPU when
+    /// idle, but ≈ 35 µs per wake-up across cores on these machines.
+    Blocking,
+    /// Poll continuously: ≈ 1 µs latency, one core fully used. Never spin
+    /// more processes than there are cores.
+    Spinning,
+    /// Spin for `spin_us` after the last sample, then block: microsecond
+    /// latency during bursts (a 30 Hz stream of many users), no CPU when
+    /// idle.
+    Hybrid {
+        /// Microseconds to keep polling before blocking.
+        spin_us: u64,
+    },
+}
+
+/// What the corrected-gaze stream carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Serving {
+    /// Correct each frame on arrival with the latest parameters (the live
+    /// mode: microseconds, never waits for labelling or refits).
+    Immediate,
+    /// Correct each frame after the streams were aligned and the labels and
+    /// refits before it were applied — exactly `gazecal eval --mode online`
+    /// on the same input, at the cost of the alignment delay. For
+    /// verification and research replays.
+    Ordered,
+}
+
+/// Everything the service is configured with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServiceConfig {
+    /// Service-name prefix of the deployment (`<prefix>/v1/gaze`, …).
+    pub prefix: String,
+    /// Most users served at once; frames of further users are refused
+    /// (counted, logged) until someone leaves.
+    pub capacity: usize,
+    /// Seconds without a frame after which a user is expired.
+    pub idle_timeout_s: f64,
+    /// Wake-up policy of the service's IPC thread.
+    pub wake: WakePolicy,
+    /// Immediate or ordered serving.
+    pub serving: Serving,
+    /// Seed of every user's calibration randomness.
+    pub seed: u64,
+    /// VFOA threshold, degrees.
+    pub vfoa_threshold_deg: f64,
+    /// Records a stream may queue while the others catch up.
+    pub align_capacity: usize,
+    /// Seconds a silent stream may hold the others back.
+    pub align_max_lag_s: f64,
+    /// How weak labels are produced.
+    pub labels: LabelConfig,
+    /// Online calibration: N_min, N_max, refit policy, model choice, fit.
+    pub online: OnlineConfig,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            prefix: gazecal_ipc_types::DEFAULT_PREFIX.to_owned(),
+            capacity: 64,
+            idle_timeout_s: 30.0,
+            wake: WakePolicy::Hybrid { spin_us: 200 },
+            serving: Serving::Immediate,
+            seed: 0,
+            vfoa_threshold_deg: 10.0,
+            align_capacity: 65_536,
+            align_max_lag_s: 0.5,
+            labels: LabelConfig::default(),
+            online: OnlineConfig {
+                model: ModelChoice::Auto,
+                ..OnlineConfig::default()
+            },
+        }
+    }
+}
+
+/// Why a configuration could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this configuration.
+    #[error("{path}: {source}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// What is wrong, with line and column.
+        source: toml::de::Error,
+    },
+    /// A value is out of range.
+    #[error("{path}: `{field}` {problem}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// The field.
+        field: &'static str,
+        /// What is wrong.
+        problem: &'static str,
+    },
+}
+
+impl ServiceConfig {
+    /// Reads and checks a configuration file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: name.clone(),
+            source,
+        })?;
+        Self::parse(&text, &name)
+    }
+
+    /// Parses and checks configuration text; `name` appears in errors.
+    pub fn parse(text: &str, name: &str) -> Result<Self, ConfigError> {
+        let config: ServiceConfig = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: name.to_owned(),
+            source,
+        })?;
+        config.check(name)?;
+        Ok(config)
+    }
+
+    fn check(&self, name: &str) -> Result<(), ConfigError> {
+        let invalid = |field, problem| ConfigError::Invalid {
+            path: name.to_owned(),
+            field,
+            problem,
+        };
+        if gazecal_ipc_types::ServiceNames::new(&self.prefix).is_err() {
+            return Err(invalid(
+                "prefix",
+                "must be non-empty letters, digits, '_', '-' or '/'",
+            ));
+        }
+        if self.capacity == 0 || self.capacity > gazecal_ipc_types::qos::MAX_USERS {
+            return Err(invalid("capacity", "must be between 1 and 64"));
+        }
+        if self.idle_timeout_s.is_nan() || self.idle_timeout_s <= 0.0 {
+            return Err(invalid("idle_timeout_s", "must be positive"));
+        }
+        if !(0.0..=180.0).contains(&self.vfoa_threshold_deg) || self.vfoa_threshold_deg == 0.0 {
+            return Err(invalid("vfoa_threshold_deg", "must be in (0, 180]"));
+        }
+        if self.align_capacity == 0 || self.align_max_lag_s.is_nan() || self.align_max_lag_s < 0.0 {
+            return Err(invalid("align_capacity", "and align_max_lag_s must be positive"));
+        }
+        if self.online.robust.iterations == 0 {
+            return Err(invalid("online.robust.iterations", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// The default configuration as a commented TOML file.
+pub const DEFAULT_TOML: &str = r#"# gazecal service configuration. Every field is optional; these are the defaults.
+
+# Service-name prefix of this deployment: services are <prefix>/v1/gaze, …
+prefix = "gazecal"
+# Most users served at once; frames of further users are refused.
+capacity = 64
+# Seconds without a frame after which a user is expired.
+idle_timeout_s = 30.0
+# immediate: correct on arrival with the latest parameters (live);
+# ordered: correct after alignment, exactly as `gazecal eval --mode online`.
+serving = "immediate"
+# Seed of every user's calibration randomness.
+seed = 0
+# VFOA threshold, degrees.
+vfoa_threshold_deg = 10.0
+# Records a stream may queue while the others catch up, and how long (s) a
+# silent stream may hold the others back.
+align_capacity = 65536
+align_max_lag_s = 0.5
+
+# Wake-up of the IPC thread: { policy = "blocking" } (no idle CPU, ~35 µs
+# per cross-core wake-up here), { policy = "spinning" } (~1 µs, one core
+# busy), or { policy = "hybrid", spin_us = N } (spin N µs, then block).
+[wake]
+policy = "hybrid"
+spin_us = 200
+
+# Weak labels (method.md §3).
+[labels]
+conversation = true
+manipulation = true
+# Seconds frames are kept for events that arrive late, and at most how many.
+event_delay = 1.0
+history_capacity = 256
+
+[labels.window]
+# Frames in [t0 - before_start, t0 - before_end] before a grasp/release.
+before_start = 1.0
+before_end = 0.6
+
+[labels.constraints]
+# gaze_cue = 0.349  # radians: keep labels within this angle of the raw gaze
+
+[labels.constraints.physical]
+# Bounds on the label direction in the HCS, radians (30° = 0.5236).
+yaw_min = -0.5235987755982988
+yaw_max = 0.5235987755982988
+pitch_min = -0.5235987755982988
+pitch_max = 0.5235987755982988
+
+# Online calibration (method.md §6).
+[online]
+nmin = 10
+nmax = 1000        # remove the line for an unbounded set
+model = "auto"     # or { fixed = "lin_head_gaze_reg" }, "cst", …
+
+[online.refit]
+every_samples = 30
+every_seconds = 1.0
+
+[online.robust]
+iterations = 500
+residual = "joint"           # or "per_axis" (the authors' code)
+lambda = 3.046174197867086   # ridge precision, angles in radians
+regularise_proposals = false
+
+[online.auto]
+min_samples_linear = 30
+min_label_share = 0.1
+min_spread = 0.05235987755982989
+folds = 3
+margin = 0.05
+rechoose_every = 10
+"#;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_printed_default_is_the_default() {
+        let parsed = ServiceConfig::parse(DEFAULT_TOML, "default").unwrap();
+        assert_eq!(parsed, ServiceConfig::default());
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let e = ServiceConfig::parse("capacity = 0", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("x.toml") && e.contains("capacity"), "{e}");
+        let e = ServiceConfig::parse("capacty = 3", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("capacty"), "{e}");
+        let e = ServiceConfig::parse("[wake]\npolicy = \"hybrid\"\nspin_us = 50\n", "x").unwrap();
+        assert_eq!(e.wake, WakePolicy::Hybrid { spin_us: 50 });
+    }
+}

@@ -1,0 +1,453 @@
+//! The IPC thread — the hot path. It owns every iceoryx2 port: it receives
+//! gaze frames and context, corrects each frame on arrival with its user's
+//! latest parameters, publishes the corrected gaze, forwards everything to
+//! the calibration thread through a wait-free ring, installs the parameters
+//! that thread sends back, and answers control requests.
+//!
+//! Per frame it does a hash lookup in a table sized at start, a 2×2 affine
+//! correction, a VFOA over at most 64 targets and one zero-copy publish: no
+//! allocation, no lock, and never a wait for a refit (refits run on the
+//! calibration thread, whose results arrive through the other ring).
+
+use crate::calib::{corrected_frame, to_angles};
+use crate::clock::monotonic_ns;
+use crate::config::{ServiceConfig, Serving, WakePolicy};
+use crate::messages::{Inbound, Outbound};
+use crate::registry::{Lookup, Registry};
+use crate::scene::HotScene;
+use anyhow::Context;
+use gazecal_ipc_types::{
+    qos, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, ModelCode,
+    ModelParams, ServiceNames, SpeechEvent, Status, TargetUpdate, VfoaKind, CORRECTED_FLAG_BLINK,
+    CORRECTED_FLAG_CALIBRATED,
+};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::Thread;
+use std::time::{Duration, Instant};
+
+/// Counts of what the IPC thread refused, per reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HotStats {
+    /// Frames received.
+    pub frames: u64,
+    /// Inbound samples that failed validation.
+    pub invalid: u64,
+    /// Frames of new users refused at capacity.
+    pub over_capacity: u64,
+    /// Messages the calibration thread's ring had no room for.
+    pub ring_full: u64,
+    /// Corrected frames published.
+    pub published: u64,
+}
+
+type Sub<T> = Subscriber<ipc::Service, T, ()>;
+type Pub<T> = Publisher<ipc::Service, T, ()>;
+
+/// Every port of the service.
+struct Ports {
+    // Ports borrow nothing from the node but must not outlive it: declared
+    // first, dropped first.
+    gaze: Sub<GazeFrame>,
+    targets: Sub<TargetUpdate>,
+    speech: Sub<SpeechEvent>,
+    actions: Sub<ActionEvent>,
+    corrected: Pub<CorrectedGaze>,
+    corrected_event: Notifier<ipc::Service>,
+    params: Pub<ModelParams>,
+    params_event: Notifier<ipc::Service>,
+    control: Server<ipc::Service, ControlRequest, (), ControlResponse, ()>,
+    listeners: Vec<Listener<ipc::Service>>,
+    _node: Node<ipc::Service>,
+}
+
+fn service_name(name: &str) -> anyhow::Result<ServiceName> {
+    name.try_into()
+        .with_context(|| format!("invalid service name {name}"))
+}
+
+impl Ports {
+    fn open(names: &ServiceNames) -> anyhow::Result<Ports> {
+        let node = NodeBuilder::new()
+            .name(&"gazecal-service".try_into().context("node name")?)
+            .config(&Config::default())
+            .create::<ipc::Service>()
+            .context("cannot create the iceoryx2 node")?;
+        macro_rules! pubsub {
+            ($qos:expr, $name:expr, $t:ty) => {
+                $qos.apply(
+                    node.service_builder(&service_name($name)?)
+                        .publish_subscribe::<$t>(),
+                )
+                .open_or_create()
+                .with_context(|| format!("cannot open service {}", $name))?
+            };
+        }
+        let event = |name: &str| -> anyhow::Result<_> {
+            node.service_builder(&service_name(name)?)
+                .event()
+                .max_notifiers(qos::MAX_NODES)
+                .max_listeners(qos::MAX_NODES)
+                .max_nodes(qos::MAX_NODES)
+                .open_or_create()
+                .with_context(|| format!("cannot open event service {name}"))
+        };
+        let gaze = pubsub!(qos::GAZE, names.gaze(), GazeFrame);
+        let targets = pubsub!(qos::TARGETS, names.targets(), TargetUpdate);
+        let speech = pubsub!(qos::SPEECH, names.speech(), SpeechEvent);
+        let actions = pubsub!(qos::ACTIONS, names.actions(), ActionEvent);
+        let corrected = pubsub!(qos::CORRECTED, names.corrected(), CorrectedGaze);
+        let params = pubsub!(qos::PARAMS, names.params(), ModelParams);
+        let control = qos::CONTROL
+            .apply(
+                node.service_builder(&service_name(names.control())?)
+                    .request_response::<ControlRequest, ControlResponse>(),
+            )
+            .open_or_create()
+            .context("cannot open the control service")?;
+        let mut listeners = Vec::new();
+        for name in [names.gaze(), names.targets(), names.speech(), names.actions()] {
+            listeners.push(event(name)?.listener_builder().create().context("listener")?);
+        }
+        Ok(Ports {
+            gaze: gaze
+                .subscriber_builder()
+                .buffer_size(qos::GAZE.subscriber_buffer)
+                .create()
+                .context("gaze subscriber")?,
+            targets: targets
+                .subscriber_builder()
+                .create()
+                .context("targets subscriber")?,
+            speech: speech
+                .subscriber_builder()
+                .create()
+                .context("speech subscriber")?,
+            actions: actions
+                .subscriber_builder()
+                .create()
+                .context("actions subscriber")?,
+            corrected: corrected
+                .publisher_builder()
+                .create()
+                .context("corrected publisher")?,
+            corrected_event: event(names.corrected())?
+                .notifier_builder()
+                .create()
+                .context("notifier")?,
+            params: params.publisher_builder().create().context("params publisher")?,
+            params_event: event(names.params())?
+                .notifier_builder()
+                .create()
+                .context("notifier")?,
+            control: control.server_builder().create().context("control server")?,
+            listeners,
+            _node: node,
+        })
+    }
+}
+
+/// What the IPC thread keeps per slot: the parameters in use and the
+/// generation of the user holding the slot.
+#[derive(Debug, Clone, Copy)]
+struct SlotState {
+    generation: u32,
+    params: Option<ModelParams>,
+}
+
+/// Runs the IPC thread until `stop` is set.
+pub fn run(
+    config: &ServiceConfig,
+    stop: &AtomicBool,
+    to_calib: &mut rtrb::Producer<Inbound>,
+    from_calib: &mut rtrb::Consumer<Outbound>,
+    calib_thread: &Thread,
+) -> anyhow::Result<HotStats> {
+    let names = ServiceNames::new(&config.prefix).context("service-name prefix")?;
+    let ports = Ports::open(&names)?;
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .context("cannot create the wait set")?;
+    let mut guards = Vec::new();
+    for listener in &ports.listeners {
+        guards.push(waitset.attach_notification(listener).context("attach listener")?);
+    }
+    let mut registry = Registry::new(config.capacity, config.idle_timeout_s);
+    let mut slots = vec![
+        SlotState {
+            generation: 0,
+            params: None
+        };
+        config.capacity
+    ];
+    let mut scene = HotScene::default();
+    let mut stats = HotStats::default();
+    let threshold = config.vfoa_threshold_deg.to_radians();
+    let started = Instant::now();
+    let mut last_work = Instant::now();
+    let mut last_housekeeping = Instant::now();
+    tracing::info!(prefix = config.prefix, capacity = config.capacity, "serving");
+
+    while !stop.load(Ordering::Relaxed) {
+        let mut work = 0usize;
+        let now = started.elapsed().as_secs_f64();
+
+        // Context first, so that a frame sees the targets published before it.
+        while let Some(sample) = ports.targets.receive().context("targets")? {
+            let update = *sample;
+            drop(sample);
+            work += 1;
+            if update.validate().is_err() {
+                stats.invalid += 1;
+                continue;
+            }
+            scene.apply(&update);
+            forward(to_calib, Inbound::Target(update), &mut stats);
+        }
+        while let Some(sample) = ports.speech.receive().context("speech")? {
+            let event = *sample;
+            drop(sample);
+            work += 1;
+            if event.validate().is_err() {
+                stats.invalid += 1;
+                continue;
+            }
+            forward(to_calib, Inbound::Speech(event), &mut stats);
+        }
+        while let Some(sample) = ports.actions.receive().context("actions")? {
+            let event = *sample;
+            drop(sample);
+            work += 1;
+            if event.validate().is_err() {
+                stats.invalid += 1;
+                continue;
+            }
+            forward(to_calib, Inbound::Action(event), &mut stats);
+        }
+
+        while let Some(sample) = ports.gaze.receive().context("gaze")? {
+            let frame = *sample;
+            drop(sample);
+            work += 1;
+            let receive_ns = monotonic_ns();
+            stats.frames += 1;
+            if let Err(e) = frame.validate() {
+                stats.invalid += 1;
+                if stats.invalid.is_power_of_two() {
+                    tracing::warn!(invalid = stats.invalid, "refused a gaze frame: {e}");
+                }
+                continue;
+            }
+            let slot = match registry.lookup(frame.user.as_bytes(), now) {
+                Lookup::Known(slot) => slot,
+                Lookup::Joined(slot) => {
+                    slots[slot.index as usize] = SlotState {
+                        generation: slot.generation,
+                        params: None,
+                    };
+                    tracing::info!(user = %frame.user, slot = slot.index, "user joined");
+                    forward(
+                        to_calib,
+                        Inbound::Joined {
+                            slot,
+                            user: frame.user,
+                        },
+                        &mut stats,
+                    );
+                    slot
+                }
+                Lookup::Refused => {
+                    stats.over_capacity += 1;
+                    if stats.over_capacity.is_power_of_two() {
+                        tracing::warn!(user = %frame.user, "capacity reached: frame refused");
+                    }
+                    continue;
+                }
+            };
+            if config.serving == Serving::Immediate {
+                let state = &slots[slot.index as usize];
+                let corrected = state.params.map(|p| p.apply(frame.gaze, frame.head));
+                let gaze = to_angles(corrected.unwrap_or(frame.gaze));
+                let mut out = corrected_frame(&frame, gaze, receive_ns);
+                match scene.vfoa(&frame, gaze, threshold) {
+                    Some(target) => {
+                        out.vfoa_kind = VfoaKind::Target.code();
+                        out.vfoa_target = target;
+                    }
+                    None => out.vfoa_kind = VfoaKind::Aversion.code(),
+                }
+                if let Some(p) = state.params {
+                    out.model = p.model;
+                    out.sample_count = p.sample_count;
+                    out.params_generation = p.generation;
+                    out.flags |= CORRECTED_FLAG_CALIBRATED;
+                }
+                if frame.is_blink() {
+                    out.flags |= CORRECTED_FLAG_BLINK;
+                }
+                publish(&ports, out, &mut stats)?;
+            }
+            forward(
+                to_calib,
+                Inbound::Frame {
+                    frame,
+                    slot,
+                    receive_ns,
+                },
+                &mut stats,
+            );
+        }
+
+        while let Ok(message) = from_calib.pop() {
+            work += 1;
+            match message {
+                Outbound::Params { slot, params } => {
+                    let state = &mut slots[slot.index as usize];
+                    if state.generation == slot.generation {
+                        state.params = Some(params);
+                        ports.params.send_copy(params).context("publish params")?;
+                        let _ = ports.params_event.notify();
+                    }
+                }
+                Outbound::Corrected(c) => publish(&ports, c, &mut stats)?,
+            }
+        }
+
+        while let Some(active) = ports.control.receive().context("control")? {
+            work += 1;
+            let request = *active;
+            let response = answer(&request, &registry, &slots, to_calib, &mut stats);
+            active.send_copy(response).context("control response")?;
+        }
+
+        if work > 0 {
+            calib_thread.unpark();
+            last_work = Instant::now();
+        }
+        if last_housekeeping.elapsed() >= Duration::from_millis(100) {
+            last_housekeeping = Instant::now();
+            registry.expire(now, |slot, key| {
+                let user = gazecal_ipc_types::Id::from_bytes(key);
+                tracing::info!(user = %user, "user expired");
+                slots[slot.index as usize].params = None;
+                forward(to_calib, Inbound::Left { slot, user }, &mut stats);
+            });
+            // Late subscribers receive the parameter history on this call.
+            ports.params.update_connections().context("params connections")?;
+        }
+        if work > 0 {
+            continue;
+        }
+        let block = match config.wake {
+            WakePolicy::Spinning => false,
+            WakePolicy::Blocking => true,
+            WakePolicy::Hybrid { spin_us } => last_work.elapsed() >= Duration::from_micros(spin_us),
+        };
+        if block {
+            waitset
+                .wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    Duration::from_millis(20),
+                )
+                .context("wait set")?;
+            for listener in &ports.listeners {
+                let _ = listener.try_wait(|_| {});
+            }
+        } else {
+            std::hint::spin_loop();
+            std::thread::yield_now();
+        }
+    }
+    drop(guards);
+    Ok(stats)
+}
+
+fn forward(to_calib: &mut rtrb::Producer<Inbound>, message: Inbound, stats: &mut HotStats) {
+    if to_calib.push(message).is_err() {
+        stats.ring_full += 1;
+    }
+}
+
+fn publish(ports: &Ports, mut out: CorrectedGaze, stats: &mut HotStats) -> anyhow::Result<()> {
+    out.publish_ns = monotonic_ns();
+    ports.corrected.send_copy(out).context("publish corrected gaze")?;
+    let _ = ports.corrected_event.notify();
+    stats.published += 1;
+    Ok(())
+}
+
+fn answer(
+    request: &ControlRequest,
+    registry: &Registry,
+    slots: &[SlotState],
+    to_calib: &mut rtrb::Producer<Inbound>,
+    stats: &mut HotStats,
+) -> ControlResponse {
+    if let Err(e) = request.validate() {
+        let mut r = ControlResponse::reply(request, Status::InvalidRequest);
+        r.set_message(&e.to_string());
+        return r;
+    }
+    let Ok(op) = request.op() else {
+        return ControlResponse::reply(request, Status::InvalidRequest);
+    };
+    let params_of = |index: u32| slots.get(index as usize).and_then(|s| s.params);
+    match op {
+        ControlOp::ListUsers => {
+            let mut r = ControlResponse::reply(request, Status::Ok);
+            let mut users: Vec<_> = registry.users().collect();
+            users.sort_by_key(|(key, _)| **key);
+            r.total = users.len() as u32;
+            let start = request.offset as usize;
+            let mut next = start;
+            for (key, slot) in users.iter().skip(start) {
+                let p = params_of(slot.index);
+                let model = p
+                    .and_then(|p| ModelCode::from_code(p.model))
+                    .unwrap_or(ModelCode::None);
+                if !r.push_user(
+                    gazecal_ipc_types::Id::from_bytes(**key),
+                    model,
+                    p.map_or(0, |p| p.sample_count),
+                ) {
+                    break;
+                }
+                next += 1;
+            }
+            r.next_offset = if next < users.len() { next as u32 } else { 0 };
+            r
+        }
+        ControlOp::GetUser => match registry.get(request.user.as_bytes()) {
+            None => ControlResponse::reply(request, Status::UnknownUser),
+            Some(slot) => {
+                let mut r = ControlResponse::reply(request, Status::Ok);
+                let p = params_of(slot.index);
+                r.total = 1;
+                let model = p
+                    .and_then(|p| ModelCode::from_code(p.model))
+                    .unwrap_or(ModelCode::None);
+                r.push_user(request.user, model, p.map_or(0, |p| p.sample_count));
+                r.params = p.unwrap_or(ModelParams::identity(request.user));
+                r
+            }
+        },
+        ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::SetRefitPolicy => {
+            let known = request.user.as_str().map_or(true, str::is_empty)
+                || registry.get(request.user.as_bytes()).is_some();
+            if !known {
+                return ControlResponse::reply(request, Status::UnknownUser);
+            }
+            forward(to_calib, Inbound::Control(*request), stats);
+            let mut r = ControlResponse::reply(request, Status::Ok);
+            r.set_message("applied from the next frame on");
+            r
+        }
+    }
+}

@@ -1,0 +1,91 @@
+//! # gazecal-service
+//!
+//! The live calibration service: separate processes publish gaze frames,
+//! target positions, speech and manipulation events over iceoryx2 shared
+//! memory; this service keeps an online calibration per person and serves,
+//! for every input frame, the corrected gaze, its VFOA, the model in use,
+//! the sample count and whether the user is calibrated yet, plus each
+//! user's parameters for consumers that correct locally.
+//!
+//! Two threads:
+//! - the **IPC thread** ([`hot`]) owns every port and is the hot path: it
+//!   corrects each frame on arrival with the latest parameters and never
+//!   waits for anything but input;
+//! - the **calibration thread** ([`calib`]) aligns the streams by time
+//!   ([`align`]), runs the same session adapter as `gazecal eval`, the weak
+//!   labellers and one online calibrator per user, refits on schedule and
+//!   sends new parameters back.
+//!
+//! They talk only through two wait-free SPSC rings ([`messages`]); neither
+//! can block the other.
+
+#![deny(missing_docs)]
+
+pub mod align;
+pub mod calib;
+pub mod clock;
+pub mod config;
+pub mod convert;
+pub mod hot;
+pub mod messages;
+pub mod registry;
+pub mod scene;
+
+pub use config::{ServiceConfig, Serving, WakePolicy, DEFAULT_TOML};
+
+use anyhow::Context;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Capacity of each ring between the two threads.
+const RING: usize = 1 << 16;
+
+/// Runs the service until `stop` is set; returns once both threads ended.
+pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
+    let (mut to_calib, mut inbound) = rtrb::RingBuffer::new(RING);
+    let (mut outbound, mut from_calib) = rtrb::RingBuffer::new(RING);
+    let calib_config = config.clone();
+    let calib_stop = Arc::clone(&stop);
+    let calib = std::thread::Builder::new()
+        .name("gazecal-calib".into())
+        .spawn(move || {
+            let mut state = calib::Calibration::new(calib_config);
+            let started = Instant::now();
+            let mut dropped = 0u64;
+            let mut send = |message| {
+                if outbound.push(message).is_err() {
+                    dropped += 1;
+                }
+            };
+            loop {
+                let now = started.elapsed().as_secs_f64();
+                let mut any = false;
+                while let Ok(message) = inbound.pop() {
+                    state.handle(message, now, &mut send);
+                    any = true;
+                }
+                state.tick(now, &mut send);
+                if calib_stop.load(Ordering::Relaxed) && inbound.is_empty() {
+                    state.flush(&mut send);
+                    break;
+                }
+                if !any {
+                    std::thread::park_timeout(Duration::from_millis(5));
+                }
+            }
+            let stats = state.stats();
+            tracing::info!(?stats, dropped, "calibration thread done");
+        })
+        .context("cannot start the calibration thread")?;
+    let result = hot::run(&config, &stop, &mut to_calib, &mut from_calib, calib.thread());
+    stop.store(true, Ordering::Relaxed);
+    calib.thread().unpark();
+    let joined = calib.join();
+    let stats = result?;
+    tracing::info!(?stats, "service stopped");
+    if joined.is_err() {
+        anyhow::bail!("the calibration thread panicked");
+    }
+    Ok(())
+}

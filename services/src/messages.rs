@@ -1,0 +1,62 @@
+//! What the IPC thread and the calibration thread tell each other, through
+//! two wait-free single-producer single-consumer rings (no lock either side
+//! could hold). All `Copy`, fixed size: nothing is allocated to send one.
+
+use crate::registry::SlotRef;
+use gazecal_ipc_types::{
+    ActionEvent, ControlRequest, CorrectedGaze, GazeFrame, Id, ModelParams, SpeechEvent, TargetUpdate,
+};
+
+/// IPC thread → calibration thread.
+#[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
+pub enum Inbound {
+    /// A validated gaze frame of a served user.
+    Frame {
+        /// The frame.
+        frame: GazeFrame,
+        /// Its user's slot.
+        slot: SlotRef,
+        /// CLOCK_MONOTONIC ns when the service received it.
+        receive_ns: u64,
+    },
+    /// A validated target update.
+    Target(TargetUpdate),
+    /// A validated speech change.
+    Speech(SpeechEvent),
+    /// A validated grasp or release.
+    Action(ActionEvent),
+    /// A new user was given a slot.
+    Joined {
+        /// The slot.
+        slot: SlotRef,
+        /// The user.
+        user: Id,
+    },
+    /// A user left or expired.
+    Left {
+        /// The slot freed.
+        slot: SlotRef,
+        /// The user.
+        user: Id,
+    },
+    /// A control request that changes calibration state (reset, force
+    /// model, refit policy); already answered by the IPC thread.
+    Control(ControlRequest),
+}
+
+/// Calibration thread → IPC thread.
+#[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
+pub enum Outbound {
+    /// New parameters of the user in `slot` (ignored if the slot changed
+    /// hands since).
+    Params {
+        /// The slot.
+        slot: SlotRef,
+        /// The parameters.
+        params: ModelParams,
+    },
+    /// A corrected frame in ordered serving.
+    Corrected(CorrectedGaze),
+}
