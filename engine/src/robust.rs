@@ -425,8 +425,8 @@ const LANES: usize = 8;
 
 /// A padded column as whole lanes.
 #[inline(always)]
-fn lanes_of(column: &[f32]) -> std::slice::Iter<'_, [f32; LANES]> {
-    column.as_chunks::<LANES>().0.iter()
+fn lanes_of(column: &[f32]) -> &[[f32; LANES]] {
+    column.as_chunks::<LANES>().0
 }
 
 /// Copies `set` into `scratch.shuffled` in a uniformly random order, with
@@ -523,12 +523,22 @@ fn search<R: Rng + ?Sized>(
         if !complete {
             continue;
         }
+        // Only residuals at or below the bound can be the median (it beats
+        // the bound, or the proposal is not better): select among those.
         let weights = &scratch.shuffled_weights;
-        for ((pair, r), w) in scratch.pairs.iter_mut().zip(residuals.iter()).zip(weights) {
-            *pair = (f64::from(*r), *w);
+        let mut kept = 0;
+        let mut kept_weight = 0.0;
+        for (r, w) in residuals[..n].iter().zip(weights) {
+            if *r <= bound {
+                scratch.pairs[kept] = (f64::from(*r), *w);
+                kept += 1;
+                kept_weight += *w;
+            }
         }
-        MEDIANS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let median = weighted_median(&mut scratch.pairs, total);
+        if kept_weight < 0.5 * total {
+            continue;
+        }
+        let median = weighted_median(&mut scratch.pairs[..kept], total);
         if median < best_median {
             best_median = median;
             best = Some(rows);
@@ -612,16 +622,23 @@ fn scan_portable<const MODE: u8>(
     let half = (0.5 * total) as f32 * (1.0 + REJECTION_SLACK);
     let ry = rows[0].map(|v| v as f32);
     let rp = rows[1].map(|v| v as f32);
-    let inputs = lanes_of(&columns.gaze_yaw)
-        .zip(lanes_of(&columns.gaze_pitch))
-        .zip(lanes_of(&columns.head_yaw))
-        .zip(lanes_of(&columns.head_pitch))
-        .zip(lanes_of(&columns.target_yaw))
-        .zip(lanes_of(&columns.target_pitch))
-        .zip(lanes_of(&columns.weight));
-    let outputs = residuals.as_chunks_mut::<LANES>().0.iter_mut();
+    // Every column cut to the same number of lanes, so that indexing by
+    // `step` needs no bounds check.
+    let steps = columns.len.div_ceil(LANES);
+    let gy = &lanes_of(&columns.gaze_yaw)[..steps];
+    let gp = &lanes_of(&columns.gaze_pitch)[..steps];
+    let hy = &lanes_of(&columns.head_yaw)[..steps];
+    let hp = &lanes_of(&columns.head_pitch)[..steps];
+    let ty = &lanes_of(&columns.target_yaw)[..steps];
+    let tp = &lanes_of(&columns.target_pitch)[..steps];
+    let w = &lanes_of(&columns.weight)[..steps];
+    let out = &mut residuals.as_chunks_mut::<LANES>().0[..steps];
     let mut above = [0.0f32; LANES];
-    for (step, (out, ((((((gy, gp), hy), hp), ty), tp), w))) in outputs.zip(inputs).enumerate() {
+    for step in 0..steps {
+        let (gy, gp, hy, hp, ty, tp, w) = (
+            &gy[step], &gp[step], &hy[step], &hp[step], &ty[step], &tp[step], &w[step],
+        );
+        let out = &mut out[step];
         for k in 0..LANES {
             let dy = ty[k] - (ry[0] * gy[k] + ry[1] * gp[k] + ry[2] * hy[k] + ry[3] * hp[k] + ry[4]);
             let dp = tp[k] - (rp[0] * gy[k] + rp[1] * gp[k] + rp[2] * hy[k] + rp[3] * hp[k] + rp[4]);
@@ -647,8 +664,3 @@ fn weight_if_above(r: f32, w: f32, bound: f32) -> f32 {
     let mask = -i32::from(r > bound) as u32;
     f32::from_bits(w.to_bits() & mask)
 }
-
-#[allow(missing_docs)]
-pub static SCANNED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-#[allow(missing_docs)]
-pub static MEDIANS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);

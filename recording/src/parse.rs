@@ -64,7 +64,11 @@ fn as_array<const N: usize>(field: &str, value: &Value) -> Result<[f64; N], Fail
     }
     let mut out = [0.0; N];
     for (i, (slot, item)) in out.iter_mut().zip(items).enumerate() {
-        *slot = as_f64(&format!("{field}[{i}]"), item)?;
+        // The indexed field name is only built when there is an error to report.
+        *slot = match item.as_f64() {
+            Some(number) if number.is_finite() => number,
+            _ => as_f64(&format!("{field}[{i}]"), item)?,
+        };
     }
     Ok(out)
 }
