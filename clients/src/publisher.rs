@@ -17,7 +17,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use gazecal_ipc_types::{
-    qos, ActionEvent, GazeFrame, ServiceNames, SpeechEvent, TargetUpdate, DEFAULT_PREFIX,
+    qos, ActionEvent, GazeFrame, ServiceNames, SpeechEvent, StreamCode, TargetUpdate, Watermark,
+    DEFAULT_PREFIX,
 };
 use gazecal_recording::{Record, RecordingReader};
 use tracing::{info, warn};
@@ -139,6 +140,10 @@ struct Outlets {
     targets: Option<Outlet<TargetUpdate>>,
     speech: Option<Outlet<SpeechEvent>>,
     actions: Option<Outlet<ActionEvent>>,
+    /// Watermarks of this process's streams (see [`Outlets::mark`]).
+    clock: Option<Outlet<Watermark>>,
+    /// The streams this process publishes, for its watermarks.
+    streams: &'static [StreamCode],
 }
 
 impl Outlets {
@@ -163,7 +168,18 @@ impl Outlets {
             targets: None,
             speech: None,
             actions: None,
+            clock: None,
+            streams: match role {
+                Role::Estimator => &[StreamCode::Gaze],
+                Role::Scene => &[StreamCode::Targets],
+                Role::Context => &[StreamCode::Speech, StreamCode::Actions],
+            },
         };
+        // Watermarks are never worth waiting for: a lost one only makes the
+        // service wait out its alignment lag.
+        let mut clock = Outlet::open(node, names.clock(), &qos::CLOCK, Flow::Lossy)?;
+        clock.set_stall_timeout(Duration::from_millis(args.stall_timeout_ms));
+        outlets.clock = Some(clock);
         match role {
             Role::Estimator => outlets.gaze = one(node, names.gaze(), &qos::GAZE, args)?,
             Role::Scene => outlets.targets = one(node, names.targets(), &qos::TARGETS, args)?,
@@ -220,6 +236,28 @@ impl Outlets {
         Ok(true)
     }
 
+    /// Publishes, for each stream of this process, that everything up to
+    /// session time `t` has been sent. Sent after the samples it covers, on
+    /// its own service, so the service must read watermarks before the
+    /// streams they cover (it does).
+    fn mark(&mut self, node: &IpcNode, t: f64) -> Result<()> {
+        let Some(clock) = &mut self.clock else {
+            return Ok(());
+        };
+        for stream in self.streams {
+            let mark = Watermark {
+                t,
+                source_timestamp_ns: monotonic_ns(),
+                stream: stream.code(),
+                reserved: 0,
+            };
+            if mark.validate().is_ok() {
+                clock.send(node, || mark)?;
+            }
+        }
+        Ok(())
+    }
+
     /// Waits until every subscriber has read every sample (window mode; see
     /// [`Outlet::wait_until_read`]); warns about streams still unread after `timeout`.
     fn wait_until_read(&self, node: &IpcNode, timeout: Duration) -> Result<()> {
@@ -248,6 +286,10 @@ impl Outlets {
         self.actions.iter().for_each(Outlet::log_summary);
     }
 }
+
+/// Longest silence of a stream while it waits for its next record's time;
+/// well below the service's default alignment lag (0.5 s).
+const HEARTBEAT: Duration = Duration::from_millis(100);
 
 /// Replays `args.recording` in the given role until the end of the file; see the module doc.
 pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
@@ -283,8 +325,19 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
 
     let mut summary = Summary::default();
     let mut sequence = 0u64;
+    // Watermarks: the file is in time order, so once a record at a later
+    // time is read, every record of the earlier times has been read — and
+    // this process's own have been sent. Before each own record (which may
+    // wait for its time) the stream is marked complete up to the latest
+    // such earlier time: a sparse stream then tells at once how far ahead
+    // it is silent.
+    let (mut current, mut complete, mut marked) = (f64::NEG_INFINITY, None::<f64>, None::<f64>);
     while let Some(item) = next {
         let record = item.context("cannot read the recording")?;
+        if record.t() > current {
+            complete = (current > f64::NEG_INFINITY).then_some(current);
+            current = record.t();
+        }
         let payload = match role.publishes(&record) {
             false => Ok(None),
             true => to_payload(&record).and_then(|p| {
@@ -295,9 +348,24 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         match payload {
             Ok(None) => summary.ignored += 1,
             Ok(Some(payload)) => {
-                let wait = pacer.wait_for(payload.t());
-                if !wait.is_zero() {
-                    node.wait(wait).context("interrupted")?;
+                if let Some(t) = complete.filter(|t| marked.is_none_or(|m| *t > m)) {
+                    outlets.mark(&node, t)?;
+                    marked = Some(t);
+                }
+                // While waiting for the record's time, repeat the watermark
+                // as a heartbeat: a silent stream stays known to be alive
+                // (and complete up to its mark), so the service keeps
+                // waiting for its next record instead of giving up on it
+                // after its alignment lag.
+                loop {
+                    let wait = pacer.wait_for(payload.t());
+                    if wait.is_zero() {
+                        break;
+                    }
+                    node.wait(wait.min(HEARTBEAT)).context("interrupted")?;
+                    if let (true, Some(t)) = (wait > HEARTBEAT, marked) {
+                        outlets.mark(&node, t)?;
+                    }
                 }
                 if outlets.send(&node, payload, &mut sequence)? {
                     summary.sent += 1;
@@ -313,6 +381,9 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         line = reader.line();
     }
 
+    if current > f64::NEG_INFINITY {
+        outlets.mark(&node, current)?;
+    }
     outlets.wait_until_read(&node, Duration::from_millis(args.stall_timeout_ms))?;
     if args.end_linger_ms > 0 {
         // An interrupt here only cuts the linger short.

@@ -151,31 +151,36 @@ impl Publishers {
         Ok(())
     }
 
-    /// Waits until every process has exited. Fails (after killing the others) as soon as one
-    /// exits unsuccessfully, naming it and its exit status.
-    pub fn wait(mut self) -> Result<()> {
-        loop {
-            let mut running = 0;
-            for (role, child) in &mut self.children {
-                match child
-                    .try_wait()
-                    .with_context(|| format!("cannot wait for {}", role.binary()))?
-                {
-                    Some(status) if !status.success() => {
-                        let role = *role;
-                        self.kill_all();
-                        bail!("{} failed: {}", role.binary(), describe(status));
-                    }
-                    Some(_) => {}
-                    None => running += 1,
+    /// True once every process has exited successfully; fails (after killing the others) as
+    /// soon as one exits unsuccessfully, naming it and its exit status. Never blocks.
+    pub fn try_finished(&mut self) -> Result<bool> {
+        let mut running = 0;
+        for (role, child) in &mut self.children {
+            match child
+                .try_wait()
+                .with_context(|| format!("cannot wait for {}", role.binary()))?
+            {
+                Some(status) if !status.success() => {
+                    let role = *role;
+                    self.kill_all();
+                    bail!("{} failed: {}", role.binary(), describe(status));
                 }
+                Some(_) => {}
+                None => running += 1,
             }
-            if running == 0 {
-                self.children.clear();
-                return Ok(());
-            }
+        }
+        if running == 0 {
+            self.children.clear();
+        }
+        Ok(running == 0)
+    }
+
+    /// Waits until every process has exited (see [`Publishers::try_finished`]).
+    pub fn wait(mut self) -> Result<()> {
+        while !self.try_finished()? {
             std::thread::sleep(Duration::from_millis(10));
         }
+        Ok(())
     }
 
     fn kill_all(&mut self) {

@@ -13,7 +13,7 @@ use crate::data::{FrameTable, LabelEntry};
 use crate::offline::UserResult;
 use crate::protocol::EvalConfig;
 use crate::score::ScoringTable;
-use gazecal_engine::{seeded_rng, ModelChoice, OnlineCalibrator, OnlineConfig};
+use gazecal_engine::{seeded_rng, Angles, EngineRng, ModelChoice, OnlineCalibrator, OnlineConfig};
 
 /// The engine's online configuration for `choice` under `config`.
 #[allow(clippy::needless_update)] // fields the engine adds later keep their defaults
@@ -30,17 +30,19 @@ pub fn online_config(choice: ModelChoice, config: &EvalConfig) -> OnlineConfig {
 }
 
 /// Runs one user's session through an [`OnlineCalibrator`] fed with
-/// `labels` (in order of arrival) and scores every frame as it comes.
-pub fn online(
+/// `labels` (in order of arrival), calling `each(i, corrected)` for every
+/// frame `i` in order with the correction in use at that frame (`None`
+/// until the first successful fit). The live service in ordered serving
+/// computes exactly this; tests compare the two frame by frame.
+pub fn run_online(
     labels: &[LabelEntry],
     choice: ModelChoice,
     frames: &FrameTable,
-    table: &ScoringTable,
     config: &EvalConfig,
     seed: u64,
-) -> UserResult {
+    mut each: impl FnMut(usize, Option<Angles>),
+) -> OnlineCalibrator<EngineRng> {
     let mut calibrator = OnlineCalibrator::new(online_config(choice, config), seeded_rng(seed));
-    let mut stepper = table.stepper();
     let mut next = 0;
     for i in 0..frames.len() {
         while let Some(label) = labels.get(next).filter(|l| l.available_from as usize <= i) {
@@ -49,11 +51,27 @@ pub fn online(
             next += 1;
         }
         calibrator.refit_if_due(frames.t[i]);
-        if stepper.wants(i) {
-            let (g, h) = (frames.gaze[i], frames.head[i]);
-            stepper.score(calibrator.correct(g, h).unwrap_or(g));
-        }
+        each(i, calibrator.correct(frames.gaze[i], frames.head[i]));
     }
+    calibrator
+}
+
+/// Runs one user's session online (see [`run_online`]) and scores every
+/// frame as it comes; uncalibrated frames are scored uncorrected.
+pub fn online(
+    labels: &[LabelEntry],
+    choice: ModelChoice,
+    frames: &FrameTable,
+    table: &ScoringTable,
+    config: &EvalConfig,
+    seed: u64,
+) -> UserResult {
+    let mut stepper = table.stepper();
+    let calibrator = run_online(labels, choice, frames, config, seed, |i, corrected| {
+        if stepper.wants(i) {
+            stepper.score(corrected.unwrap_or(frames.gaze[i]));
+        }
+    });
     let fit = calibrator.current();
     UserResult {
         scores: stepper.scores(),

@@ -144,7 +144,7 @@ pub use id::{Id, IdError, ID_LEN};
 pub use names::{qos, PrefixError, ServiceNames, DEFAULT_PREFIX, PROTOCOL_VERSION};
 pub use payload::{
     Action, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, FieldLayout, GazeFrame,
-    ModelCode, ModelParams, Payload, SpeechEvent, Status, TargetKind, TargetOp, TargetUpdate, VfoaKind,
-    CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, GAZE_FLAG_BLINK, MESSAGE_LEN, POSITION_BOUND,
-    QUATERNION_NORM_TOLERANCE, USER_PAGE_LEN,
+    ModelCode, ModelParams, Payload, SpeechEvent, Status, StreamCode, TargetKind, TargetOp, TargetUpdate,
+    VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, GAZE_FLAG_BLINK, MESSAGE_LEN,
+    POSITION_BOUND, QUATERNION_NORM_TOLERANCE, USER_PAGE_LEN,
 };

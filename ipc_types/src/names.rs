@@ -59,6 +59,7 @@ pub struct ServiceNames {
     corrected: String,
     params: String,
     control: String,
+    clock: String,
 }
 
 impl ServiceNames {
@@ -100,6 +101,7 @@ impl ServiceNames {
             corrected: name("corrected"),
             params: name("params"),
             control: name("control"),
+            clock: name("clock"),
         })
     }
 
@@ -136,8 +138,13 @@ impl ServiceNames {
         &self.control
     }
 
+    /// `Watermark` publish-subscribe, QoS [`qos::CLOCK`].
+    pub fn clock(&self) -> &str {
+        &self.clock
+    }
+
     /// Every name, as `(stream, name)`.
-    pub fn all(&self) -> [(&'static str, &str); 7] {
+    pub fn all(&self) -> [(&'static str, &str); 8] {
         [
             ("gaze", self.gaze()),
             ("targets", self.targets()),
@@ -146,6 +153,7 @@ impl ServiceNames {
             ("corrected", self.corrected()),
             ("params", self.params()),
             ("control", self.control()),
+            ("clock", self.clock()),
         ]
     }
 }
@@ -283,6 +291,17 @@ pub mod qos {
 
     /// Action events: rare, each one matters; as [`SPEECH`].
     pub const ACTIONS: PubSub = SPEECH;
+
+    /// Watermarks of the sparse streams: one per frame instant per publisher at most; the
+    /// service reads them as fast as frames, so a buffer like [`GAZE`]'s.
+    pub const CLOCK: PubSub = PubSub {
+        max_publishers: 8,
+        max_subscribers: 8,
+        max_nodes: MAX_NODES,
+        subscriber_buffer: 256,
+        history: 0,
+        safe_overflow: true,
+    };
 
     /// Corrected gaze: one service publishes (2 allow a restart overlap), many consumers.
     /// 256 buffered as for [`GAZE`]. No history.

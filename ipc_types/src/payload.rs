@@ -522,6 +522,53 @@ impl SpeechEvent {
     }
 }
 
+codes! {
+    /// `Watermark::stream`: which input stream a watermark speaks for.
+    pub enum StreamCode {
+        /// Gaze frames.
+        Gaze = 1,
+        /// Target updates.
+        Targets = 2,
+        /// Speech events.
+        Speech = 3,
+        /// Action events.
+        Actions = 4,
+    }
+}
+
+payload! {
+    /// "Everything of `stream` up to session time `t` has been published": a sparse stream's
+    /// progress (speech and actions are silent most of the time), so that the service can put
+    /// the streams in time order without waiting out its alignment lag and without missing an
+    /// event that is merely late. Service `<prefix>/v1/clock`. 24 bytes.
+    type_name = "gazecal::WatermarkV1";
+    pub struct Watermark {
+        /// Session time in seconds up to which the stream is complete.
+        pub t: f64,
+        /// Publish time, CLOCK_MONOTONIC ns.
+        pub source_timestamp_ns: u64,
+        /// The stream ([`StreamCode`]).
+        pub stream: u32,
+        /// Padding; must be zero.
+        pub reserved: u32,
+    }
+}
+const _: () = assert!(size_of::<Watermark>() == 24);
+
+impl Watermark {
+    /// The stream, if its code is known.
+    pub fn stream(&self) -> Result<StreamCode, PayloadError> {
+        code("stream", self.stream, StreamCode::from_code)
+    }
+
+    /// Checks `t`, a known `stream` and zero padding.
+    pub fn validate(&self) -> Result<(), PayloadError> {
+        time("t", self.t)?;
+        self.stream()?;
+        reserved("reserved", self.reserved.into())
+    }
+}
+
 payload! {
     /// A grasp or release (the recording's `action` record); service `<prefix>/v1/actions`.
     /// 104 bytes.

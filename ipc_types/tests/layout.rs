@@ -126,6 +126,7 @@ fn layout_doc_matches_code() {
             "GazeFrame",
             "TargetUpdate",
             "SpeechEvent",
+            "Watermark",
             "ActionEvent",
             "CorrectedGaze",
             "ModelParams",
@@ -141,6 +142,9 @@ fn layout_doc_matches_code() {
             ),
             "TargetUpdate" => check::<TargetUpdate>(t, offsets!(TargetUpdate: t, id, kind, op, pos)),
             "SpeechEvent" => check::<SpeechEvent>(t, offsets!(SpeechEvent: t, id, speaking, reserved)),
+            "Watermark" => {
+                check::<Watermark>(t, offsets!(Watermark: t, source_timestamp_ns, stream, reserved))
+            }
             "ActionEvent" => {
                 check::<ActionEvent>(t, offsets!(ActionEvent: t, user, object, action, has_pos, pos))
             }

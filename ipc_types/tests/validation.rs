@@ -627,3 +627,22 @@ fn qos_is_consistent() {
         assert!(q.max_nodes >= q.max_publishers.max(q.max_subscribers), "{q:?}");
     }
 }
+
+#[test]
+fn watermark() {
+    let w = Watermark {
+        t: 3.5,
+        source_timestamp_ns: 7,
+        stream: StreamCode::Speech.code(),
+        reserved: 0,
+    };
+    w.validate().unwrap();
+    assert_eq!(w.stream(), Ok(StreamCode::Speech));
+    refused(Watermark { t: f64::NAN, ..w }, "t");
+    refused(Watermark { t: -1.0, ..w }, "t");
+    assert_eq!(
+        refused(Watermark { stream: 9, ..w }, "stream"),
+        "stream: unknown code 9"
+    );
+    refused(Watermark { reserved: 1, ..w }, "reserved");
+}

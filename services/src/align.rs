@@ -10,7 +10,10 @@
 //! time, has been seen at or after it, or has been silent for longer than
 //! the allowed lag (a stopped or crashed publisher must not stall the
 //! service). Ties go to the stream listed first, so the order is
-//! deterministic: speech, actions, targets, then gaze frames.
+//! deterministic: speech, actions, targets, then gaze frames. From the first
+//! record of the session on, a stream not heard from yet also holds the
+//! others back for the lag, so that a publisher starting a moment later
+//! than the others loses nothing.
 //!
 //! Pure: wall time is passed in by the caller.
 
@@ -73,8 +76,11 @@ pub enum AlignError {
 #[derive(Debug, Clone)]
 struct Queue<T> {
     records: VecDeque<T>,
-    /// Latest session time seen on this stream.
+    /// Latest session time seen on this stream (more records at that same
+    /// time may follow).
     last_t: Option<f64>,
+    /// Session time up to which the stream is known complete (watermarks).
+    complete: Option<f64>,
     /// Wall time (seconds, caller's clock) of the latest arrival.
     last_arrival: Option<f64>,
 }
@@ -85,6 +91,11 @@ pub struct Aligner<T> {
     queues: [Queue<T>; STREAMS],
     capacity: usize,
     max_lag: f64,
+    /// Session time of the latest record released.
+    released: f64,
+    /// Records that arrived after something later had been released (the
+    /// lag was too short for their publisher): processed anyway, late.
+    late: u64,
 }
 
 impl<T: Timed> Aligner<T> {
@@ -94,12 +105,15 @@ impl<T: Timed> Aligner<T> {
         let queue = || Queue {
             records: VecDeque::with_capacity(capacity),
             last_t: None,
+            complete: None,
             last_arrival: None,
         };
         Aligner {
             queues: [queue(), queue(), queue(), queue()],
             capacity: capacity.max(1),
             max_lag,
+            released: f64::NEG_INFINITY,
+            late: 0,
         }
     }
 
@@ -116,10 +130,47 @@ impl<T: Timed> Aligner<T> {
         if queue.records.len() >= capacity {
             return Err(AlignError::QueueFull { stream, capacity, t });
         }
+        if self.queues.iter().all(|q| q.last_arrival.is_none()) {
+            // The first record of the session: every stream is expected from
+            // now on, so the others get the lag to deliver their first
+            // record before this one is released.
+            for q in &mut self.queues {
+                q.last_arrival = Some(now);
+            }
+        }
+        if t < self.released {
+            self.late += 1;
+            tracing::warn!(
+                ?stream,
+                t,
+                released = self.released,
+                "record arrived after later ones were released"
+            );
+        }
+        let queue = &mut self.queues[stream as usize];
         queue.last_t = Some(t);
         queue.last_arrival = Some(now);
         queue.records.push_back(record);
         Ok(())
+    }
+
+    /// Notes that `stream` is complete up to session time `t` (a watermark
+    /// from its publisher), received at wall time `now`: records up to `t`
+    /// no longer wait for it.
+    pub fn advance(&mut self, stream: Stream, t: f64, now: f64) {
+        if self.queues.iter().all(|q| q.last_arrival.is_none()) {
+            for q in &mut self.queues {
+                q.last_arrival = Some(now);
+            }
+        }
+        let queue = &mut self.queues[stream as usize];
+        if queue.complete.is_none_or(|c| t > c) {
+            queue.complete = Some(t);
+        }
+        if queue.last_t.is_none_or(|last| t > last) {
+            queue.last_t = Some(t);
+        }
+        queue.last_arrival = Some(now);
     }
 
     /// The next record in time order, if it can be released at wall time
@@ -134,10 +185,14 @@ impl<T: Timed> Aligner<T> {
                 Some((_, bt)) if bt <= t => best,
                 _ => Some((i, t)),
             })?;
+        // A stream holds the record back unless it has something queued,
+        // has moved past `t`, or is known complete up to `t` — having seen a
+        // record *at* `t` is not enough, more may follow at the same time.
         let blocked = self.queues.iter().enumerate().any(|(i, q)| {
             i != index
                 && q.records.is_empty()
-                && q.last_t.is_none_or(|last| last < t)
+                && q.last_t.is_none_or(|last| last <= t)
+                && q.complete.is_none_or(|c| c < t)
                 && q.last_arrival
                     .is_some_and(|arrival| now - arrival <= self.max_lag)
         });
@@ -145,6 +200,7 @@ impl<T: Timed> Aligner<T> {
             return None;
         }
         let record = self.queues[index].records.pop_front()?;
+        self.released = self.released.max(t);
         Some((Stream::ALL[index], record))
     }
 
@@ -152,6 +208,11 @@ impl<T: Timed> Aligner<T> {
     /// or end of a replay).
     pub fn drain(&mut self) -> impl Iterator<Item = (Stream, T)> + '_ {
         std::iter::from_fn(move || self.pop(f64::INFINITY))
+    }
+
+    /// Records that arrived after later ones had been released.
+    pub fn late(&self) -> u64 {
+        self.late
     }
 
     /// Records waiting, all streams together.
@@ -177,20 +238,81 @@ mod tests {
         let mut a = Aligner::new(16, 0.5);
         a.push(Stream::Gaze, R(1.0, 1), 0.0).unwrap();
         a.push(Stream::Gaze, R(2.0, 2), 0.0).unwrap();
-        // Speech has been seen but only up to 0.5: frame 1.0 must wait.
-        a.push(Stream::Speech, R(0.5, 10), 0.0).unwrap();
-        assert_eq!(a.pop(0.1), Some((Stream::Speech, R(0.5, 10))));
+        // Speech has been heard only up to t = 0.5; targets and actions never
+        // (after the start-up lag they hold nothing back).
+        a.push(Stream::Speech, R(0.5, 10), 0.55).unwrap();
+        assert_eq!(a.pop(0.6), Some((Stream::Speech, R(0.5, 10))));
         assert_eq!(
-            a.pop(0.1),
+            a.pop(0.6),
             None,
             "speech may still deliver something before t = 1"
         );
-        a.push(Stream::Speech, R(1.5, 11), 0.2).unwrap();
-        assert_eq!(a.pop(0.2), Some((Stream::Gaze, R(1.0, 1))));
-        assert_eq!(a.pop(0.2), Some((Stream::Speech, R(1.5, 11))));
+        a.push(Stream::Speech, R(1.5, 11), 0.7).unwrap();
+        assert_eq!(a.pop(0.7), Some((Stream::Gaze, R(1.0, 1))));
+        assert_eq!(a.pop(0.7), Some((Stream::Speech, R(1.5, 11))));
         // Speech silent: after the lag, gaze goes on alone.
-        assert_eq!(a.pop(0.3), None);
-        assert_eq!(a.pop(0.71), Some((Stream::Gaze, R(2.0, 2))));
+        assert_eq!(a.pop(0.8), None);
+        assert_eq!(a.pop(1.21), Some((Stream::Gaze, R(2.0, 2))));
+    }
+
+    #[test]
+    fn streams_not_heard_from_yet_get_the_lag_to_start() {
+        let mut a = Aligner::new(16, 0.5);
+        a.push(Stream::Gaze, R(1.0, 1), 0.0).unwrap();
+        assert_eq!(a.pop(0.2), None, "the other streams may still start");
+        a.push(Stream::Targets, R(0.9, 2), 0.3).unwrap();
+        assert_eq!(a.pop(0.3), None, "speech and actions may still start");
+        assert_eq!(
+            a.pop(0.51),
+            Some((Stream::Targets, R(0.9, 2))),
+            "until the lag has passed"
+        );
+        assert_eq!(
+            a.pop(0.51),
+            None,
+            "targets, heard at 0.3, may still send before t = 1"
+        );
+        assert_eq!(a.pop(0.81), Some((Stream::Gaze, R(1.0, 1))));
+    }
+
+    #[test]
+    fn a_watermark_releases_without_waiting_out_the_lag() {
+        let mut a = Aligner::new(16, 10.0);
+        a.push(Stream::Speech, R(0.5, 1), 0.0).unwrap();
+        a.advance(Stream::Targets, 5.0, 0.0);
+        a.advance(Stream::Actions, 5.0, 0.0);
+        a.push(Stream::Gaze, R(1.0, 2), 0.0).unwrap();
+        assert_eq!(a.pop(0.0), Some((Stream::Speech, R(0.5, 1))));
+        assert_eq!(a.pop(0.0), None, "speech may still send something before t = 1");
+        a.advance(Stream::Speech, 0.99, 0.1);
+        assert_eq!(a.pop(0.1), None, "complete up to 0.99 is not enough for t = 1");
+        a.advance(Stream::Speech, 1.0, 0.1);
+        assert_eq!(a.pop(0.1), Some((Stream::Gaze, R(1.0, 2))));
+        a.advance(Stream::Speech, 0.5, 0.2);
+        assert!(
+            a.push(Stream::Speech, R(0.7, 3), 0.2).is_err(),
+            "watermarks never go back"
+        );
+    }
+
+    #[test]
+    fn a_record_at_the_same_time_may_still_follow() {
+        let mut a = Aligner::new(16, 10.0);
+        for s in [Stream::Speech, Stream::Actions] {
+            a.advance(s, 5.0, 0.0);
+        }
+        a.push(Stream::Targets, R(1.0, 1), 0.0).unwrap();
+        a.push(Stream::Gaze, R(1.0, 2), 0.0).unwrap();
+        assert_eq!(a.pop(0.0), Some((Stream::Targets, R(1.0, 1))));
+        assert_eq!(a.pop(0.0), None, "another target at t = 1 may follow");
+        a.push(Stream::Targets, R(1.0, 3), 0.0).unwrap();
+        assert_eq!(a.pop(0.0), Some((Stream::Targets, R(1.0, 3))));
+        a.advance(Stream::Targets, 1.0, 0.0);
+        assert_eq!(
+            a.pop(0.0),
+            Some((Stream::Gaze, R(1.0, 2))),
+            "complete through t = 1"
+        );
     }
 
     #[test]

@@ -23,7 +23,7 @@ use gazecal_eval::protocol::{task_seed, Method, Row};
 use gazecal_eval::session::{LabelSource, SessionAdapter, SessionSink};
 use gazecal_ipc_types::{
     ActionEvent, ControlOp, ControlRequest, CorrectedGaze, GazeFrame, Id, ModelCode, ModelParams, Payload,
-    SpeechEvent, TargetUpdate, VfoaKind, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
+    SpeechEvent, StreamCode, TargetUpdate, VfoaKind, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
 };
 use std::collections::HashMap;
 
@@ -132,6 +132,18 @@ impl Calibration {
             Inbound::Target(u) => self.aligner.push(Stream::Targets, Item::Target(u), now),
             Inbound::Speech(s) => self.aligner.push(Stream::Speech, Item::Speech(s), now),
             Inbound::Action(a) => self.aligner.push(Stream::Actions, Item::Action(a), now),
+            Inbound::Watermark(mark) => {
+                if let Ok(code) = mark.stream() {
+                    let stream = match code {
+                        StreamCode::Gaze => Stream::Gaze,
+                        StreamCode::Targets => Stream::Targets,
+                        StreamCode::Speech => Stream::Speech,
+                        StreamCode::Actions => Stream::Actions,
+                    };
+                    self.aligner.advance(stream, mark.t, now);
+                }
+                Ok(())
+            }
             Inbound::Joined { slot, user } => {
                 if let Ok(name) = user.as_str() {
                     self.slots.insert(name.to_owned(), slot);

@@ -18,7 +18,7 @@ use crate::scene::HotScene;
 use anyhow::Context;
 use gazecal_ipc_types::{
     qos, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, ModelCode,
-    ModelParams, ServiceNames, SpeechEvent, Status, TargetUpdate, VfoaKind, CORRECTED_FLAG_BLINK,
+    ModelParams, ServiceNames, SpeechEvent, Status, TargetUpdate, VfoaKind, Watermark, CORRECTED_FLAG_BLINK,
     CORRECTED_FLAG_CALIBRATED,
 };
 use iceoryx2::port::listener::Listener;
@@ -47,6 +47,9 @@ pub struct HotStats {
     pub published: u64,
 }
 
+/// Watermarks read per loop round (the rest wait for the next round).
+const MARKS_PER_ROUND: usize = 64;
+
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
 type Pub<T> = Publisher<ipc::Service, T, ()>;
 
@@ -58,6 +61,7 @@ struct Ports {
     targets: Sub<TargetUpdate>,
     speech: Sub<SpeechEvent>,
     actions: Sub<ActionEvent>,
+    clock: Sub<Watermark>,
     corrected: Pub<CorrectedGaze>,
     corrected_event: Notifier<ipc::Service>,
     params: Pub<ModelParams>,
@@ -102,6 +106,7 @@ impl Ports {
         let targets = pubsub!(qos::TARGETS, names.targets(), TargetUpdate);
         let speech = pubsub!(qos::SPEECH, names.speech(), SpeechEvent);
         let actions = pubsub!(qos::ACTIONS, names.actions(), ActionEvent);
+        let clock = pubsub!(qos::CLOCK, names.clock(), Watermark);
         let corrected = pubsub!(qos::CORRECTED, names.corrected(), CorrectedGaze);
         let params = pubsub!(qos::PARAMS, names.params(), ModelParams);
         let control = qos::CONTROL
@@ -112,7 +117,13 @@ impl Ports {
             .open_or_create()
             .context("cannot open the control service")?;
         let mut listeners = Vec::new();
-        for name in [names.gaze(), names.targets(), names.speech(), names.actions()] {
+        for name in [
+            names.gaze(),
+            names.targets(),
+            names.speech(),
+            names.actions(),
+            names.clock(),
+        ] {
             listeners.push(event(name)?.listener_builder().create().context("listener")?);
         }
         Ok(Ports {
@@ -133,6 +144,11 @@ impl Ports {
                 .subscriber_builder()
                 .create()
                 .context("actions subscriber")?,
+            clock: clock
+                .subscriber_builder()
+                .buffer_size(qos::CLOCK.subscriber_buffer)
+                .create()
+                .context("clock subscriber")?,
             corrected: corrected
                 .publisher_builder()
                 .create()
@@ -198,6 +214,27 @@ pub fn run(
     while !stop.load(Ordering::Relaxed) {
         let mut work = 0usize;
         let now = started.elapsed().as_secs_f64();
+
+        // Watermarks are read before the streams they cover and forwarded
+        // after them: a publisher sends its samples before the watermark
+        // covering them, so every sample a watermark covers is visible once
+        // the watermark is.
+        let mut marks = [<Watermark as gazecal_ipc_types::Payload>::ZEROED; MARKS_PER_ROUND];
+        let mut n_marks = 0;
+        while n_marks < MARKS_PER_ROUND {
+            let Some(sample) = ports.clock.receive().context("clock")? else {
+                break;
+            };
+            let mark = *sample;
+            drop(sample);
+            work += 1;
+            if mark.validate().is_err() {
+                stats.invalid += 1;
+                continue;
+            }
+            marks[n_marks] = mark;
+            n_marks += 1;
+        }
 
         // Context first, so that a frame sees the targets published before it.
         while let Some(sample) = ports.targets.receive().context("targets")? {
@@ -303,6 +340,10 @@ pub fn run(
                 },
                 &mut stats,
             );
+        }
+
+        for mark in &marks[..n_marks] {
+            forward(to_calib, Inbound::Watermark(*mark), &mut stats);
         }
 
         while let Ok(message) = from_calib.pop() {

@@ -5,6 +5,7 @@
 use crate::registry::SlotRef;
 use gazecal_ipc_types::{
     ActionEvent, ControlRequest, CorrectedGaze, GazeFrame, Id, ModelParams, SpeechEvent, TargetUpdate,
+    Watermark,
 };
 
 /// IPC thread → calibration thread.
@@ -26,6 +27,8 @@ pub enum Inbound {
     Speech(SpeechEvent),
     /// A validated grasp or release.
     Action(ActionEvent),
+    /// A validated watermark: a stream is complete up to its time.
+    Watermark(Watermark),
     /// A new user was given a slot.
     Joined {
         /// The slot.

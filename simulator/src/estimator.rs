@@ -233,6 +233,18 @@ impl Estimator {
             h[0] + self.head_bias[0] + normal(rng, 0.0, deg(HEAD_NOISE_SD_DEG)),
             h[1] + self.head_bias[1] + normal(rng, 0.0, deg(HEAD_NOISE_SD_DEG)),
         ];
-        (g, head_est)
+        // An estimator reports a direction: whatever the error, yaw stays in
+        // [−180°, 180°] and pitch within ±89° (heavy-tailed noise alone could
+        // otherwise push an angle past the pole).
+        (valid_direction(g), valid_direction(head_est))
     }
+}
+
+/// `a` with yaw wrapped into [−π, π] and pitch clamped to ±89°.
+fn valid_direction(a: [f64; 2]) -> [f64; 2] {
+    use std::f64::consts::{PI, TAU};
+    [
+        (a[0] + PI).rem_euclid(TAU) - PI,
+        a[1].clamp(deg(-89.0), deg(89.0)),
+    ]
 }

@@ -1,0 +1,109 @@
+//! Shared helpers of the service's process tests: unique prefixes, the
+//! service process, simulated recordings.
+
+#![allow(dead_code)]
+
+use gazecal_recording::{Record, RecordingWriter};
+use gazecal_simulator::Scenario;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A service prefix no other test (or earlier run) uses.
+pub fn unique_prefix(tag: &str) -> String {
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    format!("gazecal-test/{tag}-{}-{n}-{nanos}", std::process::id())
+}
+
+/// The calibration service as a child process; stopped (SIGINT, then
+/// SIGKILL after a grace period) when dropped.
+pub struct ServiceProcess {
+    pub child: Child,
+}
+
+impl ServiceProcess {
+    /// Starts `gazecal-service` with `args` and waits until its gaze service
+    /// exists.
+    pub fn start(prefix: &str, args: &[&str], config: Option<&Path>) -> ServiceProcess {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_gazecal-service"));
+        cmd.args(["--prefix", prefix]).args(args);
+        if let Some(config) = config {
+            cmd.arg("--config").arg(config);
+        }
+        cmd.env(
+            "RUST_LOG",
+            std::env::var("SERVICE_LOG").unwrap_or_else(|_| "warn".into()),
+        );
+        let child = cmd.spawn().expect("start gazecal-service");
+        let service = ServiceProcess { child };
+        let names = gazecal_ipc_types::ServiceNames::new(prefix).unwrap();
+        let started = Instant::now();
+        while !exists(names.control()) {
+            assert!(
+                started.elapsed() < Duration::from_secs(20),
+                "service did not come up"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        service
+    }
+
+    /// Asks the service to stop (SIGINT) and waits for a clean exit.
+    pub fn stop(mut self) -> std::process::ExitStatus {
+        // SAFETY: sends a signal to our own child process.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGINT) };
+        let started = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().expect("wait") {
+                return status;
+            }
+            if started.elapsed() > Duration::from_secs(10) {
+                let _ = self.child.kill();
+                return self.child.wait().expect("wait after kill");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for ServiceProcess {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// True when a request-response service of that name exists.
+pub fn exists(name: &str) -> bool {
+    use iceoryx2::prelude::*;
+    let Ok(name) = ServiceName::new(name) else {
+        return false;
+    };
+    <ipc::Service as iceoryx2::service::Service>::does_exist(
+        &name,
+        &Config::default(),
+        MessagingPattern::RequestResponse,
+    )
+    .unwrap_or(false)
+}
+
+/// Simulates `scenario` into `dir/name` and returns the path.
+pub fn simulate(dir: &Path, name: &str, scenario: Scenario, seed: u64, seconds: f64) -> PathBuf {
+    let path = dir.join(name);
+    let mut writer = RecordingWriter::create(&path).expect("create recording");
+    writer
+        .write_header(&gazecal_simulator::header(scenario, seed, Some(seconds)))
+        .expect("header");
+    gazecal_simulator::simulate(scenario, seed, Some(seconds), &mut |r: Record| writer.write(&r))
+        .expect("simulate");
+    writer.finish().expect("finish");
+    path
+}
