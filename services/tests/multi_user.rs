@@ -10,7 +10,6 @@ use gazecal_clients::transport;
 use gazecal_ipc_types::{
     qos, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id, ServiceNames, Status,
 };
-use iceoryx2::prelude::*;
 use std::collections::HashSet;
 use std::time::{Duration, Instant};
 
