@@ -10,8 +10,11 @@
 //!
 //! The rule, in order:
 //! 1. fewer than `min_samples_linear` samples → `Cst`;
-//! 2. fewer than two targets each carrying at least `min_label_share` of
-//!    the samples → `Cst` (one target cannot identify a gain);
+//! 2. fewer than two substantial targets → `Cst` (one target cannot
+//!    identify a gain); a target is substantial when it labels at least
+//!    `min_label_share` of the samples or at least `min_label_samples`
+//!    samples (so that a table of 14 objects, each a small share, counts as
+//!    14 targets);
 //! 3. label directions spread less than `min_spread` (the square root of
 //!    the largest eigenvalue of their Eq. 18-weighted covariance) → `Cst`;
 //! 4. otherwise `Cst`, `LinGazeReg` and `LinHeadGazeReg` are each fitted on
@@ -35,9 +38,11 @@ use rand::Rng;
 pub struct AutoConfig {
     /// Below this many samples only `Cst` is considered.
     pub min_samples_linear: usize,
-    /// A target counts as distinct only if it labels at least this share of
-    /// the samples.
+    /// A target counts as distinct if it labels at least this share of the
+    /// samples…
     pub min_label_share: f64,
+    /// …or at least this many samples.
+    pub min_label_samples: usize,
     /// Minimal spread of the label directions (radians) for a linear model.
     pub min_spread: f64,
     /// Cross-validation folds (at least 2).
@@ -55,6 +60,7 @@ impl Default for AutoConfig {
         AutoConfig {
             min_samples_linear: 30,
             min_label_share: 0.1,
+            min_label_samples: 20,
             min_spread: 3f64.to_radians(),
             folds: 3,
             margin: 0.05,
@@ -107,7 +113,7 @@ pub fn choose_and_fit<R: Rng + ?Sized>(
     rng: &mut R,
     scratch: &mut FitScratch,
 ) -> Result<AutoChoice, FitError> {
-    let (targets, spread) = label_variety(set, config.min_label_share);
+    let (targets, spread) = label_variety(set, config.min_label_share, config.min_label_samples);
     let (mut choice, reason, held_out) = if set.len() < config.min_samples_linear {
         (0, ChoiceReason::FewSamples, None)
     } else if targets < 2 {
@@ -141,9 +147,10 @@ pub fn choose_and_fit<R: Rng + ?Sized>(
     }
 }
 
-/// Number of targets labelling at least `min_share` of the samples, and the
-/// spread (radians) of the label directions under the Eq. 18 weights.
-pub fn label_variety(set: &SampleSet, min_share: f64) -> (usize, f64) {
+/// Number of targets labelling at least `min_share` of the samples or at
+/// least `min_samples` samples, and the spread (radians) of the label
+/// directions under the Eq. 18 weights.
+pub fn label_variety(set: &SampleSet, min_share: f64, min_samples: usize) -> (usize, f64) {
     let n = set.len();
     if n == 0 {
         return (0, 0.0);
@@ -154,7 +161,7 @@ pub fn label_variety(set: &SampleSet, min_share: f64) -> (usize, f64) {
         .iter()
         .filter(|label| {
             let count = set.labels().iter().filter(|l| l == label).count();
-            count as f64 >= min_share * n as f64
+            count as f64 >= min_share * n as f64 || count >= min_samples.max(1)
         })
         .count();
     let directions = || {

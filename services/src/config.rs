@@ -243,6 +243,7 @@ regularise_proposals = false
 [online.auto]
 min_samples_linear = 30
 min_label_share = 0.1
+min_label_samples = 20
 min_spread = 0.05235987755982989
 folds = 3
 margin = 0.05

@@ -380,8 +380,13 @@ pub fn run(
                 slots[slot.index as usize].params = None;
                 forward(to_calib, Inbound::Left { slot, user }, &mut stats);
             });
-            // Late subscribers receive the parameter history on this call.
+            // Late subscribers receive the parameter history on this call,
+            // and new consumers of corrected gaze get connected.
             ports.params.update_connections().context("params connections")?;
+            ports
+                .corrected
+                .update_connections()
+                .context("corrected connections")?;
         }
         if work > 0 {
             continue;
@@ -392,12 +397,16 @@ pub fn run(
             WakePolicy::Hybrid { spin_us } => last_work.elapsed() >= Duration::from_micros(spin_us),
         };
         if block {
-            waitset
-                .wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
-                    Duration::from_millis(20),
-                )
-                .context("wait set")?;
+            // A signal (the Ctrl-C that stops us) interrupts the wait with an
+            // error: that is not a failure, the loop condition decides.
+            if let Err(e) = waitset.wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                Duration::from_millis(20),
+            ) {
+                if !stop.load(Ordering::Relaxed) {
+                    tracing::debug!("wait interrupted: {e:?}");
+                }
+            }
             for listener in &ports.listeners {
                 let _ = listener.try_wait(|_| {});
             }

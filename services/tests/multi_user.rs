@@ -10,6 +10,8 @@ use gazecal_clients::transport;
 use gazecal_ipc_types::{
     qos, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id, ServiceNames, Status,
 };
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::PortFactory;
 use std::collections::HashSet;
 use std::time::{Duration, Instant};
 
@@ -67,6 +69,21 @@ fn sixty_four_users_capacity_joins_and_leaves() {
         .open_or_create()
         .unwrap();
     let client = control.client_builder().create().unwrap();
+    // Connect both ways before the first frame: the service's gaze
+    // subscriber to our publisher, and our corrected subscriber to the
+    // service's publisher (which it re-checks every 100 ms).
+    let started = Instant::now();
+    while gaze.dynamic_config().number_of_subscribers() < 1
+        || corrected.dynamic_config().number_of_publishers() < 1
+    {
+        assert!(
+            started.elapsed() < Duration::from_secs(10),
+            "service ports did not appear"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    publisher.update_connections().unwrap();
+    std::thread::sleep(Duration::from_millis(250));
     let ask = |request: ControlRequest| -> ControlResponse {
         let pending = client.send_copy(request).unwrap();
         let started = Instant::now();
@@ -80,7 +97,9 @@ fn sixty_four_users_capacity_joins_and_leaves() {
     };
 
     let mut sequence = 0;
-    // One round: a frame for each of `users` at time t; returns who got a corrected frame.
+    // One round: a frame for each of `users` at time t; returns who got a
+    // corrected frame: waits (generously, the machine may be loaded) until
+    // as many as can be served were, then briefly for any extra one.
     let mut round = |users: &[String], t: f64| -> HashSet<String> {
         for u in users {
             sequence += 1;
@@ -89,14 +108,18 @@ fn sixty_four_users_capacity_joins_and_leaves() {
         notifier.notify().unwrap();
         let mut served = HashSet::new();
         let started = Instant::now();
-        while started.elapsed() < Duration::from_millis(300) {
+        let mut complete_at: Option<Instant> = None;
+        while started.elapsed() < Duration::from_secs(10) {
             match subscriber.receive().unwrap() {
                 Some(sample) => {
                     served.insert(sample.user.to_string());
                 }
                 None => {
                     if served.len() >= users.len().min(64) {
-                        break;
+                        let at = *complete_at.get_or_insert_with(Instant::now);
+                        if served.len() == users.len() || at.elapsed() > Duration::from_millis(100) {
+                            break;
+                        }
                     }
                     std::thread::sleep(Duration::from_millis(1));
                 }
