@@ -1,158 +1,170 @@
-//! `gazecal demo`: the engine on simulated users with known estimator error.
+//! `gazecal demo`: the live system on a simulated meeting — the service, the three publishers
+//! and a consumer as real processes over iceoryx2 shared memory — or, with `--engine`, the
+//! engine alone in process.
 
-use anyhow::Context;
-use gazecal_engine::metrics::{Annotation, UserScore};
-use gazecal_engine::offline::calibrate_offline;
-use gazecal_engine::synth::{scene, scene_samples, SceneFrame, SceneSpec};
-use gazecal_engine::vfoa::DEFAULT_VFOA_THRESHOLD;
-use gazecal_engine::{
-    angles, seeded_rng, AutoConfig, ModelChoice, ModelKind, OnlineCalibrator, OnlineConfig, Params,
-    RobustConfig, TargetId, TargetView, Vfoa,
-};
-use nalgebra::{Matrix2, Vector2};
-use std::time::Instant;
+use crate::live::{self, now_ns, Board, Next, Redraw, ServiceChild, Truth, WakeArg};
+use anyhow::{ensure, Context};
+use gazecal_clients::consumer::CorrectedStream;
+use gazecal_clients::replay::{spawn_publishers, ReplayOptions};
+use gazecal_recording::RecordingWriter;
+use gazecal_simulator::{header, simulate, Scenario};
+use std::time::{Duration, Instant};
 
 /// Options of `gazecal demo`.
 #[derive(Debug, clap::Args)]
 pub struct DemoArgs {
-    /// Seed of the simulation and of the fits; same seed, same output.
+    /// Instead of the live demo: calibrate two simulated users in process with every model,
+    /// offline and online, and print the angular error and VFOA accuracy of each.
+    #[arg(long)]
+    engine: bool,
+    /// Seed of the simulation; same seed, same session.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Minutes of 30 Hz frames simulated per user.
-    #[arg(long, default_value_t = 5.0)]
+    /// Seconds of meeting simulated (live demo).
+    #[arg(long, default_value_t = 50.0, value_name = "S")]
+    seconds: f64,
+    /// Replay speed of the live demo: 1 = real time, 2 = twice as fast, 0 = as fast as the
+    /// service reads.
+    #[arg(long, default_value_t = 1.0, value_name = "X")]
+    speed: f64,
+    /// How the demo's consumer waits for the next corrected frame.
+    #[arg(long, value_enum, default_value_t = WakeArg::Blocking)]
+    wake: WakeArg,
+    /// With --engine: minutes of 30 Hz frames simulated per user.
+    #[arg(long, default_value_t = 5.0, value_name = "M")]
     minutes: f64,
 }
 
-struct User {
-    name: &'static str,
-    frames: Vec<SceneFrame>,
-    targets: usize,
-}
-
-fn users(args: &DemoArgs) -> Vec<User> {
-    let d = |x: f64| x.to_radians();
-    let frames = (args.minutes.max(0.1) * 60.0 * 30.0) as usize;
-    let error = Params {
-        a: Matrix2::new(0.8, 0.05, 0.0, 1.15),
-        b: Matrix2::new(0.15, 0.0, 0.0, 0.1),
-        c: Vector2::new(d(5.0), d(-4.0)),
-    };
-    let meeting = SceneSpec {
-        targets: vec![
-            angles(d(-45.0), d(-5.0)),
-            angles(d(0.0), d(-8.0)),
-            angles(d(40.0), d(-3.0)),
-        ],
-        frames,
-        params: error,
-        aversion: 0.2,
-        head_follow: 0.5,
-        noise: d(2.0),
-        label_precision: 0.7,
-        labelled: 0.4,
-    };
-    let dyad = SceneSpec {
-        targets: vec![angles(d(5.0), d(-2.0))],
-        aversion: 0.45,
-        ..meeting.clone()
-    };
-    let mut rng = seeded_rng(args.seed);
-    vec![
-        User {
-            name: "meeting",
-            frames: scene(&meeting, &mut rng),
-            targets: 3,
-        },
-        User {
-            name: "dyad",
-            frames: scene(&dyad, &mut rng),
-            targets: 1,
-        },
-    ]
-}
-
-fn score(user: &User, correct: impl Fn(usize, &SceneFrame) -> Option<gazecal_engine::Angles>) -> (f64, f64) {
-    let mut score = UserScore::new();
-    for (k, f) in user.frames.iter().enumerate() {
-        let targets: Vec<TargetView> = (0..user.targets)
-            .map(|j| TargetView {
-                id: TargetId(j as u32),
-                direction: f.target_dirs[j],
-            })
-            .collect();
-        let annotation = Annotation {
-            vfoa: Some(
-                f.target
-                    .map_or(Vfoa::Aversion, |j| Vfoa::Target(TargetId(j as u32))),
-            ),
-            gaze: None,
-        };
-        let gaze = correct(k, f).unwrap_or(f.gaze);
-        score.add(gaze, false, &annotation, &targets, DEFAULT_VFOA_THRESHOLD);
-    }
-    let s = score.scores();
-    (s.ang_err_deg.unwrap_or(f64::NAN), s.vfoa_acc.unwrap_or(f64::NAN))
-}
-
-/// Runs the demo and prints its table.
+/// Runs the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    let started = Instant::now();
-    let robust = RobustConfig::default();
-    let auto = AutoConfig::default();
-    let choices: Vec<ModelChoice> = ModelKind::ALL
-        .into_iter()
-        .map(ModelChoice::Fixed)
-        .chain([ModelChoice::Auto])
-        .collect();
-    println!(
-        "{:<10} {:<8} {:<24} {:>9} {:>9}",
-        "user", "mode", "model", "angErr°", "vfoaAcc"
+    if args.engine {
+        return crate::engine_demo::run(&crate::engine_demo::EngineArgs {
+            seed: args.seed,
+            minutes: args.minutes,
+        });
+    }
+    ensure!(
+        args.seconds.is_finite() && args.seconds >= 2.0,
+        "--seconds must be at least 2"
     );
-    for user in users(args) {
-        let (err, acc) = score(&user, |_, _| None);
-        println!(
-            "{:<10} {:<8} {:<24} {:>9.2} {:>9.3}",
-            user.name, "-", "baseline", err, acc
-        );
-        let set = scene_samples(&user.frames);
-        for choice in &choices {
-            let calibration = calibrate_offline(&set, *choice, &robust, &auto, &mut seeded_rng(args.seed))
-                .with_context(|| format!("offline calibration of {}", user.name))?;
-            let (err, acc) = score(&user, |_, f| Some(calibration.fit.params.apply(f.gaze, f.head)));
-            let name = match choice {
-                ModelChoice::Fixed(m) => m.name().to_string(),
-                ModelChoice::Auto => format!("auto→{}", calibration.fit.model),
-            };
-            println!(
-                "{:<10} {:<8} {:<24} {:>9.2} {:>9.3}",
-                user.name, "offline", name, err, acc
-            );
-        }
-        // Online: correct each frame with what was fitted before it, then learn from it.
-        let mut online = OnlineCalibrator::new(OnlineConfig::default(), seeded_rng(args.seed));
-        let mut corrected = Vec::with_capacity(user.frames.len());
-        for (k, f) in user.frames.iter().enumerate() {
-            let now = k as f64 / 30.0;
-            let _ = online.refit_if_due(now);
-            corrected.push(online.correct(f.gaze, f.head));
-            if let Some(j) = f.label {
-                let _ = online.add_sample(gazecal_engine::Sample {
-                    gaze: f.gaze,
-                    head: f.head,
-                    target: f.target_dirs[j],
-                    label: TargetId(j as u32),
-                });
+    ensure!(
+        args.speed.is_finite() && args.speed >= 0.0,
+        "--speed must be a finite number ≥ 0"
+    );
+    let stop = live::stop_flag()?;
+    live::cleanup_dead_nodes()?;
+
+    // 1. The session: a four-person meeting, simulated to a temporary file.
+    let dir = tempfile::Builder::new()
+        .prefix("gazecal-demo-")
+        .tempdir()
+        .context("cannot create a temporary directory")?;
+    let path = dir.path().join("meeting4.jsonl");
+    let mut writer =
+        RecordingWriter::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+    writer.write_header(&header(Scenario::Meeting4, args.seed, Some(args.seconds)))?;
+    let sim = simulate(Scenario::Meeting4, args.seed, Some(args.seconds), &mut |r| {
+        writer.write(&r)
+    })
+    .context("simulating the meeting")?;
+    writer.finish().context("writing the simulated meeting")?;
+    let truth = Truth::load(&path)?;
+    println!(
+        "gazecal demo: {} seed {} — {:.0} s, users {}, {} gaze frames; replay at speed {}",
+        sim.scenario,
+        args.seed,
+        sim.duration_s,
+        sim.users.join(", "),
+        sim.gaze_frames,
+        args.speed
+    );
+
+    // 2. The service and the publishers, as `gazecal serve` / `gazecal publish` children.
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_micros());
+    let prefix = format!("gazecal-demo-{}-{nanos}", std::process::id());
+    tracing::info!(%prefix, recording = %path.display(), "starting the service");
+    let mut service = ServiceChild::start(&prefix, &["--log", "warn"], &stop)?;
+    let mut stream = CorrectedStream::open(&prefix, args.wake.wake())?;
+    let mut launcher = live::launcher()?;
+    launcher.args = ["--log", "warn", "publish"].map(String::from).to_vec();
+    let options = ReplayOptions {
+        launcher: Some(launcher),
+        ..ReplayOptions::default()
+    };
+    let mut publishers = Some(spawn_publishers(&path, args.speed, &prefix, &options)?);
+
+    // 3. Consume the corrected stream and show the table until the replay is over.
+    let mut board = Board::new(Some(truth));
+    let mut redraw = Redraw::new(Duration::from_secs(10));
+    let started = Instant::now();
+    let budget = Duration::from_secs_f64(if args.speed > 0.0 {
+        args.seconds / args.speed + 60.0
+    } else {
+        args.seconds + 60.0
+    });
+    let (mut session_t, mut quiet_since, mut interrupted) = (0.0f64, Instant::now(), false);
+    let mut failure = None;
+    loop {
+        match live::next_or_stop(&mut stream, &stop, Duration::from_millis(50)) {
+            Ok(Next::Sample(sample)) => {
+                board.add(&sample, now_ns());
+                session_t = session_t.max(sample.t);
+                quiet_since = Instant::now();
+            }
+            Ok(Next::Idle) => {}
+            Ok(Next::Stop) => {
+                interrupted = true;
+                break;
+            }
+            Err(e) => {
+                failure = Some(e);
+                break;
             }
         }
-        let (err, acc) = score(&user, |k, _| corrected[k]);
-        let model = online
-            .current()
-            .map_or("none".to_string(), |f| format!("auto→{}", f.model));
-        println!(
-            "{:<10} {:<8} {:<24} {:>9.2} {:>9.3}",
-            user.name, "online", model, err, acc
+        if let Err(e) = service.check_running() {
+            failure = Some(e);
+            break;
+        }
+        if let Some(p) = publishers.as_mut() {
+            match p.try_finished() {
+                Ok(true) => publishers = None,
+                Ok(false) => {}
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            }
+        }
+        let title = format!(
+            "gazecal demo — meeting4, session t = {session_t:.1} of {:.0} s (Ctrl-C to stop)",
+            sim.duration_s
         );
+        redraw.tick(&title, &board);
+        // Done: the publishers exited and the service has been quiet for a second.
+        if publishers.is_none() && quiet_since.elapsed() > Duration::from_secs(1) {
+            break;
+        }
+        if started.elapsed() > budget {
+            failure = Some(anyhow::anyhow!("the replay did not finish within {budget:?}"));
+            break;
+        }
     }
-    eprintln!("done in {:.2} s", started.elapsed().as_secs_f64());
+    drop(publishers);
+    let clean = service.stop()?;
+    drop(stream);
+    println!("\nFinal table:\n{}", board.table());
+    println!("{}", board.summary());
+    if !clean {
+        tracing::warn!("the service did not exit cleanly");
+    }
+    drop(dir);
+    if let Some(e) = failure {
+        return Err(e.context("the live demo failed"));
+    }
+    if interrupted {
+        println!("(interrupted)");
+    }
     Ok(())
 }

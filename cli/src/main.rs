@@ -1,34 +1,104 @@
 //! `gazecal`: the command line of the gazecal project.
 
 mod bar;
+mod config;
 mod convert;
 mod demo;
+mod engine_demo;
 mod eval;
+mod live;
 mod priors;
+mod replay;
+mod serve;
 mod simulate;
+mod watch;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 /// Online, session-free calibration of remote gaze estimators from
 /// conversation and manipulation attention priors.
+///
+/// Start with `gazecal demo`: a simulated four-person meeting replayed in
+/// real time through the live system (calibration service, three publisher
+/// processes, a consumer; iceoryx2 shared memory), with a live per-user
+/// table and a summary of the accuracy gained. By hand, the same is:
+///
+///   gazecal simulate --scenario meeting4 --duration 60 -o m.jsonl
+///   gazecal serve --prefix demo &
+///   gazecal watch --prefix demo --truth m.jsonl &
+///   gazecal replay m.jsonl --prefix demo
+///
+/// Offline: `gazecal eval` scores recordings with the paper's protocol.
+/// Logs go to stderr (RUST_LOG filters them, default info).
 #[derive(Debug, Parser)]
-#[command(name = "gazecal", version, about, long_about = None)]
+#[command(name = "gazecal", version, about, verbatim_doc_comment)]
 struct Cli {
+    /// Default log filter when RUST_LOG is not set (e.g. warn, info, debug).
+    #[arg(
+        long,
+        global = true,
+        default_value = "info",
+        value_name = "FILTER",
+        hide = true
+    )]
+    log: String,
     #[command(subcommand)]
     command: Command,
 }
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Calibrate simulated users with every model and print what it gains.
+    /// The live demo: a simulated meeting through the real processes.
     ///
-    /// Generates a four-person-meeting user (three targets spread around
-    /// them) and a dyad user (a single target), with a known estimator error
-    /// and weak labels that are right only part of the time, then calibrates
-    /// each offline and online with every model and the automatic choice,
-    /// and prints the angular error and VFOA accuracy against the truth.
+    /// Simulates a four-person meeting (`meeting4`, 50 s by default) to a
+    /// temporary file, starts `gazecal serve` and the three publishers
+    /// (`gazecal publish`) as child processes on a fresh service prefix,
+    /// replays the meeting in real time and consumes the corrected gaze
+    /// here, showing per user whether the calibration has converged, the
+    /// model, the sample count, the current VFOA, latencies and the error
+    /// against the simulation's truth over the last 5 s. At the end: per
+    /// user the raw vs calibrated angular error and VFOA accuracy (second
+    /// half of the session, calibrated frames) and the latency percentiles
+    /// from the estimator's publish to this process's receipt. Ctrl-C stops
+    /// everything and removes the temporary file.
+    ///
+    /// `--engine`: the engine alone, in process — a meeting user and a dyad
+    /// user with a known estimator error and weak labels right only part of
+    /// the time, calibrated offline and online with every model, and the
+    /// angular error and VFOA accuracy of each against the truth.
     Demo(demo::DemoArgs),
+    /// Run the calibration service in the foreground until Ctrl-C / SIGTERM.
+    ///
+    /// Subscribes to `<prefix>/v1/{gaze,targets,speech,actions,clock}`,
+    /// keeps an online calibration per user and publishes corrected gaze +
+    /// VFOA on `<prefix>/v1/corrected` and each user's parameters on
+    /// `<prefix>/v1/params`; answers control requests on `<prefix>/v1/control`.
+    Serve(serve::ServeArgs),
+    /// Replay a recording into a running service.
+    ///
+    /// Starts the three publisher
+    /// processes (`gazecal publish --role estimator|scene|context`) with a
+    /// shared start instant and returns when all three finish (an error
+    /// naming the one that failed otherwise).
+    Replay(replay::ReplayArgs),
+    /// Live per-user table of a running service's corrected gaze.
+    ///
+    /// Per user: calibrated
+    /// or not, model, sample count, current VFOA, latencies (service publish
+    /// − estimator publish, and receipt here − estimator publish) and, with
+    /// `--truth`, the error against the recording's truth. Ctrl-C ends it
+    /// and prints a summary.
+    Watch(watch::WatchArgs),
+    /// Print (`default`) or check (`check FILE`) the service's configuration.
+    #[command(subcommand)]
+    Config(config::ConfigCommand),
+    /// One publisher process (what `gazecal replay` starts).
+    ///
+    /// Replays one role's share of a recording
+    /// (what `gazecal replay` starts three times; same flags as the
+    /// gazecal-estimator, gazecal-scene and gazecal-context binaries).
+    Publish(PublishArgs),
     /// Score calibration on session recordings (spec/eval-json-v1.md).
     ///
     /// Rows: the uncalibrated baseline, then every model fitted on the
@@ -47,16 +117,35 @@ enum Command {
     Priors(priors::PriorsArgs),
 }
 
+/// Options of `gazecal publish`.
+#[derive(Debug, clap::Args)]
+struct PublishArgs {
+    /// estimator: gaze → `<P>/v1/gaze`; scene: target, target_gone →
+    /// `<P>/v1/targets`; context: speech, action → `<P>/v1/speech`, `<P>/v1/actions`.
+    #[arg(long, value_enum)]
+    role: gazecal_clients::publisher::Role,
+    #[command(flatten)]
+    args: gazecal_clients::publisher::PublisherArgs,
+}
+
 fn main() -> ExitCode {
+    let cli = Cli::parse();
+    live::set_log_filter(&cli.log);
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
+                .or_else(|_| tracing_subscriber::EnvFilter::try_new(&cli.log))
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
         .init();
-    let outcome = match Cli::parse().command {
+    let outcome = match cli.command {
         Command::Demo(args) => demo::run(&args),
+        Command::Serve(args) => serve::run(&args),
+        Command::Replay(args) => replay::run(&args),
+        Command::Watch(args) => watch::run(&args),
+        Command::Config(command) => config::run(&command),
+        Command::Publish(p) => gazecal_clients::publisher::run(p.role, &p.args).map(|_| ()),
         Command::Eval(args) => eval::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Convert(args) => convert::run(&args),

@@ -28,8 +28,8 @@ use crate::convert::{to_payload, Outgoing};
 use crate::outlet::{Flow, Outlet};
 use crate::transport::{self, IpcNode};
 
-/// Which streams a publisher process sends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// Which streams a publisher process sends (on a command line: `estimator`, `scene`, `context`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
 pub enum Role {
     /// `gaze` records → `<prefix>/v1/gaze` (binary `gazecal-estimator`).
     Estimator,
@@ -49,6 +49,15 @@ impl Role {
             Role::Estimator => "gazecal-estimator",
             Role::Scene => "gazecal-scene",
             Role::Context => "gazecal-context",
+        }
+    }
+
+    /// The role's command-line name: `estimator`, `scene` or `context`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Estimator => "estimator",
+            Role::Scene => "scene",
+            Role::Context => "context",
         }
     }
 

@@ -2,7 +2,8 @@
 //!
 //! The binaries `gazecal-estimator`, `gazecal-scene` and `gazecal-context` are looked up next to
 //! the current executable (or its parent directory when that is cargo's `deps/`, as for test
-//! binaries), or in [`ReplayOptions::bin_dir`]. In paced mode the three get the same
+//! binaries), or in [`ReplayOptions::bin_dir`] — unless [`ReplayOptions::launcher`] names one
+//! program that plays every role (e.g. `gazecal publish --role <role>`). In paced mode the three get the same
 //! `--start-at-ns` (now + [`ReplayOptions::startup_delay`]) so their session clocks line up.
 
 use std::path::{Path, PathBuf};
@@ -34,6 +35,19 @@ pub struct ReplayOptions {
     pub bin_dir: Option<PathBuf>,
     /// Further arguments passed to every process (e.g. `--strict`, `--window 64`).
     pub extra_args: Vec<String>,
+    /// One program for every role instead of the three binaries (then `bin_dir` is unused).
+    pub launcher: Option<Launcher>,
+}
+
+/// A program that plays any publisher role: the process for `role` is started as
+/// `program args… --role <role.name()> <publisher flags>`, e.g. `gazecal publish --role scene …`
+/// with `program` = `std::env::current_exe()` and `args` = `["publish"]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Launcher {
+    /// The executable.
+    pub program: PathBuf,
+    /// Leading arguments, before `--role <role>` and the publisher flags.
+    pub args: Vec<String>,
 }
 
 impl Default for ReplayOptions {
@@ -46,6 +60,7 @@ impl Default for ReplayOptions {
             end_linger: Duration::from_millis(200),
             bin_dir: None,
             extra_args: Vec::new(),
+            launcher: None,
         }
     }
 }
@@ -100,14 +115,26 @@ pub fn spawn_publishers(
     if !recording.is_file() {
         bail!("recording {} is not a file", recording.display());
     }
-    let dir = locate_binaries(options.bin_dir.as_deref())?;
+    let dir = match &options.launcher {
+        Some(_) => PathBuf::new(),
+        None => locate_binaries(options.bin_dir.as_deref())?,
+    };
     let start = options
         .start_at_ns
         .unwrap_or_else(|| monotonic_ns() + options.startup_delay.as_nanos() as u64);
     let mut publishers = Publishers { children: Vec::new() };
     for role in Role::ALL {
-        let exe = dir.join(role.binary());
-        let mut cmd = Command::new(&exe);
+        let (exe, mut cmd) = match &options.launcher {
+            Some(launcher) => {
+                let mut cmd = Command::new(&launcher.program);
+                cmd.args(&launcher.args).arg("--role").arg(role.name());
+                (launcher.program.clone(), cmd)
+            }
+            None => {
+                let exe = dir.join(role.binary());
+                (exe.clone(), Command::new(exe))
+            }
+        };
         cmd.arg("--recording")
             .arg(recording)
             .arg("--speed")
@@ -127,7 +154,7 @@ pub fn spawn_publishers(
         debug!(?cmd, "spawning");
         let child = cmd
             .spawn()
-            .with_context(|| format!("cannot start {}", exe.display()))?;
+            .with_context(|| format!("cannot start {} ({})", exe.display(), role.binary()))?;
         publishers.children.push((role, child));
     }
     Ok(publishers)

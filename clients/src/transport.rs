@@ -52,10 +52,9 @@ where
 }
 
 /// Opens (or creates) the event service `name` (same name as the pub/sub service whose
-/// wake-ups it carries) with iceoryx2's default event QoS, as the service does.
+/// wake-ups it carries) with the shared event QoS ([`qos::event_service`]), as the service does.
 pub fn event(node: &IpcNode, name: &str) -> Result<EventService> {
-    node.service_builder(&service_name(name)?)
-        .event()
+    qos::event_service(node.service_builder(&service_name(name)?).event())
         .open_or_create()
         .with_context(|| format!("cannot open or create event service {name:?}"))
 }

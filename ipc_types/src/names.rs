@@ -166,7 +166,7 @@ impl ServiceNames {
 pub mod qos {
     use core::fmt::Debug;
     use iceoryx2::prelude::{IceoryxSend, ZeroCopySend};
-    use iceoryx2::service::builder::{publish_subscribe, request_response};
+    use iceoryx2::service::builder::{event, publish_subscribe, request_response};
     use iceoryx2::service::Service;
     /// Settings of one publish-subscribe service.
     #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -244,6 +244,17 @@ pub mod qos {
                 .max_active_requests_per_client(self.max_active_requests_per_client)
                 .max_response_buffer_size(self.max_response_buffer)
         }
+    }
+
+    /// Sets the QoS of the wake-up event services (one per stream, same name): as many
+    /// notifiers, listeners and nodes as processes may open a stream ([`MAX_NODES`]). Every
+    /// process must use it: whoever creates an event service fixes its limits, and iceoryx2's
+    /// defaults are too small for a deployment (a later open then fails).
+    pub fn event_service<S: Service>(builder: event::Builder<S>) -> event::Builder<S> {
+        builder
+            .max_notifiers(MAX_NODES)
+            .max_listeners(MAX_NODES)
+            .max_nodes(MAX_NODES)
     }
 
     /// Processes that may open one service: a few sensors (estimators, scene monitor, context

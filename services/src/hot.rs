@@ -94,11 +94,7 @@ impl Ports {
             };
         }
         let event = |name: &str| -> anyhow::Result<_> {
-            node.service_builder(&service_name(name)?)
-                .event()
-                .max_notifiers(qos::MAX_NODES)
-                .max_listeners(qos::MAX_NODES)
-                .max_nodes(qos::MAX_NODES)
+            qos::event_service(node.service_builder(&service_name(name)?).event())
                 .open_or_create()
                 .with_context(|| format!("cannot open event service {name}"))
         };

@@ -1,0 +1,40 @@
+//! `gazecal serve`: the calibration service in the foreground.
+
+use anyhow::Context;
+use gazecal_service::{ServiceConfig, Serving};
+use std::path::PathBuf;
+
+/// Options of `gazecal serve`.
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// Configuration file (TOML; `gazecal config default` prints one with every field).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Service-name prefix: the services are `<P>/v1/gaze`, `<P>/v1/corrected`, … (overrides
+    /// the file's `prefix`; default `gazecal`).
+    #[arg(long, value_name = "P")]
+    pub prefix: Option<String>,
+    /// Correct each frame after the streams were aligned, exactly like `gazecal eval --mode
+    /// online` (overrides the file's `serving`); default: on arrival with the latest model.
+    #[arg(long)]
+    pub ordered: bool,
+}
+
+/// Runs the service until Ctrl-C or SIGTERM.
+pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
+    let mut config = match &args.config {
+        Some(path) => ServiceConfig::load(path).context("bad --config")?,
+        None => ServiceConfig::default(),
+    };
+    if let Some(prefix) = &args.prefix {
+        config.prefix = prefix.clone();
+    }
+    if args.ordered {
+        config.serving = Serving::Ordered;
+    }
+    gazecal_ipc_types::ServiceNames::new(&config.prefix)
+        .with_context(|| format!("prefix {:?}", config.prefix))?;
+    let stop = crate::live::stop_flag()?;
+    tracing::info!(prefix = %config.prefix, serving = ?config.serving, wake = ?config.wake, "service starts");
+    gazecal_service::run(config, stop)
+}
