@@ -1,0 +1,624 @@
+//! `latency`: end-to-end latency of gazecal's two serving paths, from the estimator's publish
+//! (`source_timestamp_ns`, stamped right before the send) to the consumer's receipt of the
+//! corrected sample, against a raw iceoryx2 relay and a Unix-datagram relay with the same hops
+//! and wake policy, measured in the same run. See `benches/README.md` ("latency").
+//!
+//! ```text
+//! cargo run --release --bin latency -- [--quick] [--json] [--paced-seconds S] [--frames N]
+//! ```
+//!
+//! Every row runs its processes (estimator, service or relay, consumer) as children of this
+//! binary (`latency --role <role> --spec <json>`), one row at a time, under a prefix of its own.
+
+mod roles;
+mod spec;
+mod workload;
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+
+use roles::{ConsumerReport, EstimatorReport};
+use spec::{PathKind, Spec, WakeKind};
+
+const WAKES: [WakeKind; 3] = [WakeKind::Blocking, WakeKind::Spinning, WakeKind::Hybrid];
+/// Users of the flat-out runs (one simulated meeting).
+const FLAT_USERS: usize = 4;
+/// Session seconds of a paced row's warm-up (sent at `roles::WARMUP_SPEED`× real time).
+const PACED_WARMUP_S: f64 = 30.0;
+/// Per-user frame rate of the paced runs.
+const RATE_HZ: f64 = 30.0;
+
+struct Options {
+    quick: bool,
+    json: bool,
+    paced_seconds: Option<f64>,
+    frames: Option<u64>,
+    paced_users: Option<usize>,
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if let Some(i) = args.iter().position(|a| a == "--role") {
+        let role = args.get(i + 1).context("--role needs a value")?;
+        let j = args
+            .iter()
+            .position(|a| a == "--spec")
+            .context("--spec missing")?;
+        let spec: Spec = serde_json::from_str(args.get(j + 1).context("--spec needs a value")?)?;
+        return roles::run(role, &spec);
+    }
+    let mut options = Options {
+        quick: false,
+        json: false,
+        paced_seconds: None,
+        frames: None,
+        paced_users: None,
+    };
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--quick" => options.quick = true,
+            "--json" => options.json = true,
+            "--paced-seconds" => options.paced_seconds = Some(it.next().context("value")?.parse()?),
+            "--frames" => options.frames = Some(it.next().context("value")?.parse()?),
+            "--paced-users" => options.paced_users = Some(it.next().context("value")?.parse()?),
+            "-h" | "--help" => {
+                println!(
+                    "latency [--quick] [--json] [--paced-seconds S] [--frames N] [--paced-users N]\n\
+                     Full mode: 100 000 flat-out frames and 60 s paced runs per row; \
+                     --quick: a subset, short runs (< 1 min). --paced-users N: only the paced \
+                     rows, all with N users."
+                );
+                return Ok(());
+            }
+            other => bail!("unknown argument {other:?} (try --help)"),
+        }
+    }
+    drive(&options)
+}
+
+// ---------------------------------------------------------------- plan
+
+struct Planned {
+    path: PathKind,
+    wake: WakeKind,
+    users: usize,
+    rate_hz: Option<f64>,
+}
+
+fn plan(quick: bool) -> Vec<Planned> {
+    let mut rows = Vec::new();
+    let row = |path, wake, users, rate_hz| Planned {
+        path,
+        wake,
+        users,
+        rate_hz,
+    };
+    // Floors first within each group, so every row's floor ran next to it.
+    let all_paths = [
+        PathKind::RawRelay2hop,
+        PathKind::Corrected,
+        PathKind::UnixSocket2hop,
+        PathKind::RawRelay1hop,
+        PathKind::Local,
+        PathKind::UnixSocket1hop,
+    ];
+    if quick {
+        for wake in WAKES {
+            for path in [
+                PathKind::RawRelay2hop,
+                PathKind::Corrected,
+                PathKind::RawRelay1hop,
+                PathKind::Local,
+            ] {
+                rows.push(row(path, wake, FLAT_USERS, None));
+            }
+        }
+        rows.push(row(
+            PathKind::UnixSocket2hop,
+            WakeKind::Blocking,
+            FLAT_USERS,
+            None,
+        ));
+        rows.push(row(
+            PathKind::UnixSocket1hop,
+            WakeKind::Blocking,
+            FLAT_USERS,
+            None,
+        ));
+        for path in [
+            PathKind::RawRelay2hop,
+            PathKind::Corrected,
+            PathKind::RawRelay1hop,
+            PathKind::Local,
+        ] {
+            rows.push(row(path, WakeKind::Blocking, 64, Some(RATE_HZ)));
+        }
+        return rows;
+    }
+    for wake in WAKES {
+        for path in all_paths {
+            rows.push(row(path, wake, FLAT_USERS, None));
+        }
+    }
+    for users in [1, 8, 64] {
+        for wake in WAKES {
+            for path in all_paths {
+                rows.push(row(path, wake, users, Some(RATE_HZ)));
+            }
+        }
+    }
+    rows
+}
+
+// ---------------------------------------------------------------- output
+
+#[derive(Debug, Clone, Serialize)]
+struct Row {
+    path: &'static str,
+    wake: &'static str,
+    users: usize,
+    rate_hz: Option<f64>,
+    frames: u64,
+    p50_us: f64,
+    p99_us: f64,
+    p99_9_us: f64,
+    max_us: f64,
+    raw_relay_p50_us: Option<f64>,
+    raw_relay_p99_us: Option<f64>,
+    mean_us: f64,
+    lost: u64,
+    ack_timeouts: u64,
+    calibrated_share: f64,
+    max_params_generation: u64,
+    service_cpu_percent: Option<f64>,
+    calib_thread_cpu_percent: Option<f64>,
+    seconds: f64,
+    spinning: String,
+}
+
+#[derive(Debug, Serialize)]
+struct Machine {
+    cpus: usize,
+    cpu_model: String,
+    hypervisor: bool,
+    kernel: String,
+    load_average_start: String,
+    load_average_end: String,
+    load_average_1min_max: f64,
+    note: &'static str,
+}
+
+#[derive(Debug, Serialize)]
+struct Document {
+    machine: Machine,
+    mode: &'static str,
+    rows: Vec<Row>,
+    service_cpu_percent_64_users_blocking: Option<f64>,
+}
+
+fn read(path: &str) -> String {
+    std::fs::read_to_string(path).unwrap_or_default()
+}
+
+fn loadavg() -> String {
+    read("/proc/loadavg")
+        .split_whitespace()
+        .take(3)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn load1() -> f64 {
+    read("/proc/loadavg")
+        .split_whitespace()
+        .next()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
+// ---------------------------------------------------------------- driver
+
+fn drive(options: &Options) -> Result<()> {
+    let started = Instant::now();
+    let load_start = loadavg();
+    let mut load_max = load1();
+    let (flat_frames, flat_warmup) = if options.quick {
+        (20_000, 1_000)
+    } else {
+        (100_000, 2_000)
+    };
+    let flat_frames = options.frames.unwrap_or(flat_frames);
+    let paced_seconds = options
+        .paced_seconds
+        .unwrap_or(if options.quick { 3.0 } else { 60.0 });
+    let mut planned = plan(options.quick);
+    if let Some(users) = options.paced_users {
+        planned.retain(|p| p.rate_hz.is_some());
+        for p in &mut planned {
+            p.users = users;
+        }
+        planned.dedup_by(|a, b| a.path == b.path && a.wake == b.wake);
+    }
+    let mut rows: Vec<Row> = Vec::new();
+    for (i, p) in planned.iter().enumerate() {
+        let (warmup, frames) = match p.rate_hz {
+            None => (flat_warmup, flat_frames),
+            // warm-up: PACED_WARMUP_S of session (at 5× speed), then the measured seconds at 1×
+            Some(r) => {
+                let per_s = (p.users as f64 * r).round() as u64;
+                (
+                    (per_s as f64 * PACED_WARMUP_S).round() as u64,
+                    (per_s as f64 * paced_seconds).round() as u64,
+                )
+            }
+        };
+        let spec = Spec {
+            path: p.path,
+            wake: p.wake,
+            users: p.users,
+            rate_hz: p.rate_hz,
+            warmup,
+            frames,
+            prefix: format!("gazecal-bench/latency-{}-{i}", std::process::id()),
+            sock_dir: std::env::temp_dir().join(format!("gazecal-latency-{}-{i}", std::process::id())),
+            seed: 7 + i as u64,
+        };
+        if !options.json {
+            eprint!(
+                "[{:>5.1}s] {:<17} {:<9} users {:>2} {:<9} … ",
+                started.elapsed().as_secs_f64(),
+                spec.path.name(),
+                spec.wake.name(),
+                spec.users,
+                p.rate_hz.map_or("flat out".to_owned(), |r| format!("{r} Hz")),
+            );
+        }
+        let row = run_row(&spec).with_context(|| format!("row {} {}", spec.path.name(), spec.wake.name()))?;
+        if !options.json {
+            eprintln!("p50 {} µs", row.p50_us);
+        }
+        load_max = load_max.max(load1());
+        rows.push(row);
+    }
+    // Each row's floor: the iceoryx2 relay with the same hops, wake and load, from this run.
+    let snapshot = rows.clone();
+    for row in &mut rows {
+        let floor = PathKind::from_name(row.path).floor().name();
+        if let Some(f) = snapshot.iter().find(|f| {
+            f.path == floor && f.wake == row.wake && f.users == row.users && f.rate_hz == row.rate_hz
+        }) {
+            row.raw_relay_p50_us = Some(f.p50_us);
+            row.raw_relay_p99_us = Some(f.p99_us);
+        }
+    }
+    let cpu = rows
+        .iter()
+        .find(|r| r.path == "corrected" && r.wake == "blocking" && r.users == 64 && r.rate_hz.is_some())
+        .and_then(|r| r.service_cpu_percent);
+    let cpuinfo = read("/proc/cpuinfo");
+    let doc = Document {
+        machine: Machine {
+            cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
+            cpu_model: cpuinfo
+                .lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map_or(String::new(), |s| s.trim().to_owned()),
+            hypervisor: cpuinfo
+                .lines()
+                .any(|l| l.starts_with("flags") && l.contains(" hypervisor")),
+            kernel: read("/proc/sys/kernel/osrelease").trim().to_owned(),
+            load_average_start: load_start,
+            load_average_end: loadavg(),
+            load_average_1min_max: load_max,
+            note: "shared virtual machine; one row at a time; other work on the machine is not controlled",
+        },
+        mode: if options.quick { "quick" } else { "full" },
+        rows,
+        service_cpu_percent_64_users_blocking: cpu,
+    };
+    if options.json {
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        print_table(&doc, started.elapsed());
+    }
+    Ok(())
+}
+
+impl PathKind {
+    fn from_name(name: &str) -> PathKind {
+        [
+            PathKind::Corrected,
+            PathKind::Local,
+            PathKind::RawRelay2hop,
+            PathKind::RawRelay1hop,
+            PathKind::UnixSocket2hop,
+            PathKind::UnixSocket1hop,
+        ]
+        .into_iter()
+        .find(|p| p.name() == name)
+        .unwrap_or(PathKind::Corrected)
+    }
+}
+
+fn print_table(doc: &Document, took: Duration) {
+    let m = &doc.machine;
+    println!(
+        "machine: {} CPUs ({}), kernel {}, hypervisor {}; load average {} → {} (1-min max {:.2}); {} mode, {:.0} s",
+        m.cpus,
+        m.cpu_model,
+        m.kernel,
+        m.hypervisor,
+        m.load_average_start,
+        m.load_average_end,
+        m.load_average_1min_max,
+        doc.mode,
+        took.as_secs_f64()
+    );
+    println!(
+        "{:<17} {:<9} {:>5} {:>8} {:>7} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>6} {:>6} {:>6} {:>6}",
+        "path",
+        "wake",
+        "users",
+        "rate",
+        "frames",
+        "p50 µs",
+        "p99 µs",
+        "p99.9 µs",
+        "max µs",
+        "floor50",
+        "floor99",
+        "lost",
+        "calib",
+        "cpu%",
+        "c-thr%"
+    );
+    let opt = |x: Option<f64>| x.map_or("-".to_owned(), |v| format!("{v:.1}"));
+    for r in &doc.rows {
+        println!(
+            "{:<17} {:<9} {:>5} {:>8} {:>7} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8} {:>8} {:>6} {:>6.2} {:>6} {:>6}",
+            r.path,
+            r.wake,
+            r.users,
+            r.rate_hz.map_or("flat".to_owned(), |h| format!("{h} Hz")),
+            r.frames,
+            r.p50_us,
+            r.p99_us,
+            r.p99_9_us,
+            r.max_us,
+            opt(r.raw_relay_p50_us),
+            opt(r.raw_relay_p99_us),
+            r.lost,
+            r.calibrated_share,
+            opt(r.service_cpu_percent),
+            opt(r.calib_thread_cpu_percent),
+        );
+    }
+    println!(
+        "service CPU, 64 users at 30 Hz, blocking: {} % of one core",
+        opt(doc.service_cpu_percent_64_users_blocking)
+    );
+    println!("what spins:");
+    let mut seen = Vec::new();
+    for r in &doc.rows {
+        let key = format!("{} {}: {}", r.path, r.wake, r.spinning);
+        if !seen.contains(&key) {
+            println!("  {key}");
+            seen.push(key);
+        }
+    }
+}
+
+/// A child of this binary in one role, its stdout read line by line.
+struct Proc {
+    name: &'static str,
+    child: Child,
+    out: BufReader<ChildStdout>,
+}
+
+impl Proc {
+    fn start(role: &'static str, spec: &Spec) -> Result<Proc> {
+        let exe = std::env::current_exe().context("current_exe")?;
+        let mut child = Command::new(exe)
+            .args(["--role", role, "--spec", &serde_json::to_string(spec)?])
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .with_context(|| format!("cannot start the {role}"))?;
+        let out = BufReader::new(child.stdout.take().context("stdout")?);
+        Ok(Proc {
+            name: role,
+            child,
+            out,
+        })
+    }
+
+    /// The next line starting with `tag`, with the tag removed.
+    fn expect(&mut self, tag: &str) -> Result<String> {
+        let mut line = String::new();
+        loop {
+            line.clear();
+            if self.out.read_line(&mut line)? == 0 {
+                bail!("the {} exited before saying {tag}", self.name);
+            }
+            if let Some(rest) = line.trim_end().strip_prefix(tag) {
+                return Ok(rest.trim().to_owned());
+            }
+        }
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// SIGINT, then SIGKILL after `grace`.
+    fn stop(&mut self, grace: Duration) -> Result<()> {
+        if self.child.try_wait()?.is_none() {
+            // SAFETY: signals our own child.
+            unsafe { libc::kill(self.child.id() as i32, libc::SIGINT) };
+        }
+        let started = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait()? {
+                if !status.success() {
+                    eprintln!("warning: the {} exited with {status}", self.name);
+                }
+                return Ok(());
+            }
+            if started.elapsed() > grace {
+                eprintln!("warning: the {} did not stop; killed", self.name);
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// CPU seconds of a process: (all threads, its calibration thread).
+fn cpu_seconds(pid: u32) -> Option<(f64, f64)> {
+    let all = stat_seconds(&format!("/proc/{pid}/stat"))?;
+    let mut calib = 0.0;
+    if let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) {
+        for task in tasks.flatten() {
+            let dir = task.path();
+            if read(&dir.join("comm").to_string_lossy()).trim() == "gazecal-calib" {
+                calib += stat_seconds(&dir.join("stat").to_string_lossy()).unwrap_or(0.0);
+            }
+        }
+    }
+    Some((all, calib))
+}
+
+/// utime + stime from a `stat` file, seconds.
+fn stat_seconds(path: &str) -> Option<f64> {
+    let stat = read(path);
+    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some((utime + stime) / ticks)
+}
+
+fn run_row(spec: &Spec) -> Result<Row> {
+    if spec.path.is_unix() {
+        std::fs::create_dir_all(&spec.sock_dir)?;
+    }
+    let result = run_processes(spec);
+    if spec.path.is_unix() {
+        let _ = std::fs::remove_dir_all(&spec.sock_dir);
+    }
+    // Every process of the row has exited; anything left under the prefix is a leak.
+    if let Ok(left) = gazecal_clients::transport::services_with_prefix(&spec.prefix) {
+        if !left.is_empty() {
+            if let Ok(node) = gazecal_clients::transport::node("bench-latency-cleanup") {
+                drop(node);
+            }
+            let still = gazecal_clients::transport::services_with_prefix(&spec.prefix).unwrap_or_default();
+            if !still.is_empty() {
+                eprintln!("warning: services left in shared memory: {still:?}");
+            }
+        }
+    }
+    result
+}
+
+/// Waits until the service has opened all its ports (the parameter event service is among the
+/// last it creates).
+fn wait_for_service(spec: &Spec, service: &Proc) -> Result<()> {
+    let names = gazecal_ipc_types::ServiceNames::new(&spec.prefix)?;
+    let started = Instant::now();
+    while !gazecal_clients::transport::exists(names.params(), iceoryx2::prelude::MessagingPattern::Event)? {
+        if started.elapsed() > Duration::from_secs(20) {
+            bail!("the service (pid {}) did not come up", service.pid());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // and the control server after it
+    std::thread::sleep(Duration::from_millis(20));
+    Ok(())
+}
+
+fn run_processes(spec: &Spec) -> Result<Row> {
+    // The service first: it creates its services with the shared QoS (a consumer creating
+    // an event service first would give it iceoryx2's smaller defaults).
+    let service = if spec.path.has_service() {
+        let service = Proc::start("service", spec)?;
+        wait_for_service(spec, &service)?;
+        Some(service)
+    } else {
+        None
+    };
+    let mut consumer = Proc::start("consumer", spec)?;
+    consumer.expect("READY")?;
+    let middle = if service.is_some() {
+        service
+    } else if spec.path.has_relay() {
+        let mut relay = Proc::start("relay", spec)?;
+        relay.expect("READY")?;
+        Some(relay)
+    } else {
+        None
+    };
+    let service_pid = middle.as_ref().filter(|_| spec.path.has_service()).map(Proc::pid);
+    let mut estimator = Proc::start("estimator", spec)?;
+    estimator.expect("START")?;
+    estimator.expect("MEASURE")?;
+    let (cpu0, t0) = (service_pid.and_then(cpu_seconds), Instant::now());
+    let end: EstimatorReport = serde_json::from_str(&estimator.expect("END")?)?;
+    let (cpu1, t1) = (service_pid.and_then(cpu_seconds), Instant::now());
+    let result: ConsumerReport = serde_json::from_str(&consumer.expect("RESULT")?)?;
+    estimator.stop(Duration::from_secs(5))?;
+    consumer.stop(Duration::from_secs(5))?;
+    if let Some(mut m) = middle {
+        m.stop(Duration::from_secs(5))?;
+    }
+    let percent = |a: f64, b: f64| ((b - a) / (t1 - t0).as_secs_f64() * 1000.0).round() / 10.0;
+    let (service_cpu_percent, calib_cpu_percent) = match (cpu0, cpu1) {
+        (Some(a), Some(b)) => (Some(percent(a.0, b.0)), Some(percent(a.1, b.1))),
+        _ => (None, None),
+    };
+    let _ = std::io::stderr().flush();
+    Ok(Row {
+        path: spec.path.name(),
+        wake: spec.wake.name(),
+        users: spec.users,
+        rate_hz: spec.rate_hz,
+        frames: result.measured,
+        p50_us: result.p50_us,
+        p99_us: result.p99_us,
+        p99_9_us: result.p99_9_us,
+        max_us: result.max_us,
+        raw_relay_p50_us: None,
+        raw_relay_p99_us: None,
+        mean_us: result.mean_us,
+        lost: result.lost,
+        ack_timeouts: end.ack_timeouts,
+        calibrated_share: (result.calibrated_share * 1000.0).round() / 1000.0,
+        max_params_generation: result.max_params_generation,
+        service_cpu_percent,
+        calib_thread_cpu_percent: calib_cpu_percent,
+        seconds: (end.seconds * 100.0).round() / 100.0,
+        spinning: spec.spinning(),
+    })
+}
