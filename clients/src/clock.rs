@@ -2,23 +2,7 @@
 
 use std::time::Duration;
 
-/// Nanoseconds of `CLOCK_MONOTONIC`, the clock every gazecal process stamps samples with
-/// (shared by all processes of one Linux machine; it does not count suspend time).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC is always supported on Linux.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    if rc != 0 {
-        // Cannot happen for CLOCK_MONOTONIC with a valid pointer; 0 marks "unknown".
-        return 0;
-    }
-    (ts.tv_sec as u64)
-        .saturating_mul(1_000_000_000)
-        .saturating_add(ts.tv_nsec as u64)
-}
+pub use gazecal_ipc_types::monotonic_ns;
 
 /// Maps session time to `CLOCK_MONOTONIC` instants: session time `t0` happens at `start_ns`,
 /// and later times follow at `speed` × real time. Speed 0 means "as fast as possible": every

@@ -139,6 +139,8 @@ mod id;
 mod names;
 mod payload;
 
+pub mod clock;
+pub use clock::monotonic_ns;
 pub use error::{Field, PayloadError};
 pub use id::{Id, IdError, ID_LEN};
 pub use names::{qos, PrefixError, ServiceNames, DEFAULT_PREFIX, PROTOCOL_VERSION};

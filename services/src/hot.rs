@@ -10,12 +10,12 @@
 //! calibration thread, whose results arrive through the other ring).
 
 use crate::calib::{corrected_frame, to_angles};
-use crate::clock::monotonic_ns;
 use crate::config::{ServiceConfig, Serving, WakePolicy};
 use crate::messages::{Inbound, Outbound};
 use crate::registry::{Lookup, Registry};
 use crate::scene::HotScene;
 use anyhow::Context;
+use gazecal_ipc_types::monotonic_ns;
 use gazecal_ipc_types::{
     qos, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, ModelCode,
     ModelParams, ServiceNames, SpeechEvent, Status, TargetUpdate, VfoaKind, Watermark, CORRECTED_FLAG_BLINK,
@@ -233,37 +233,16 @@ pub fn run(
         }
 
         // Context first, so that a frame sees the targets published before it.
-        while let Some(sample) = ports.targets.receive().context("targets")? {
-            let update = *sample;
-            drop(sample);
-            work += 1;
-            if update.validate().is_err() {
-                stats.invalid += 1;
-                continue;
-            }
+        work += drain(&ports.targets, "targets", &mut stats, |update, stats| {
             scene.apply(&update);
-            forward(to_calib, Inbound::Target(update), &mut stats);
-        }
-        while let Some(sample) = ports.speech.receive().context("speech")? {
-            let event = *sample;
-            drop(sample);
-            work += 1;
-            if event.validate().is_err() {
-                stats.invalid += 1;
-                continue;
-            }
-            forward(to_calib, Inbound::Speech(event), &mut stats);
-        }
-        while let Some(sample) = ports.actions.receive().context("actions")? {
-            let event = *sample;
-            drop(sample);
-            work += 1;
-            if event.validate().is_err() {
-                stats.invalid += 1;
-                continue;
-            }
-            forward(to_calib, Inbound::Action(event), &mut stats);
-        }
+            forward(to_calib, Inbound::Target(update), stats);
+        })?;
+        work += drain(&ports.speech, "speech", &mut stats, |event, stats| {
+            forward(to_calib, Inbound::Speech(event), stats)
+        })?;
+        work += drain(&ports.actions, "actions", &mut stats, |event, stats| {
+            forward(to_calib, Inbound::Action(event), stats)
+        })?;
 
         while let Some(sample) = ports.gaze.receive().context("gaze")? {
             let frame = *sample;
@@ -413,6 +392,44 @@ pub fn run(
     }
     drop(guards);
     Ok(stats)
+}
+
+/// A payload that can say whether it is valid.
+trait Validate: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend {
+    fn is_valid(&self) -> bool;
+}
+
+macro_rules! validate_impl {
+    ($($t:ty),*) => {$(
+        impl Validate for $t {
+            fn is_valid(&self) -> bool {
+                self.validate().is_ok()
+            }
+        }
+    )*};
+}
+validate_impl!(TargetUpdate, SpeechEvent, ActionEvent);
+
+/// Receives everything waiting on `subscriber`, counts the invalid samples
+/// and hands each valid one to `handle`; returns how many were received.
+fn drain<T: Validate>(
+    subscriber: &Sub<T>,
+    what: &'static str,
+    stats: &mut HotStats,
+    mut handle: impl FnMut(T, &mut HotStats),
+) -> anyhow::Result<usize> {
+    let mut received = 0;
+    while let Some(sample) = subscriber.receive().context(what)? {
+        let payload = *sample;
+        drop(sample);
+        received += 1;
+        if payload.is_valid() {
+            handle(payload, stats);
+        } else {
+            stats.invalid += 1;
+        }
+    }
+    Ok(received)
 }
 
 fn forward(to_calib: &mut rtrb::Producer<Inbound>, message: Inbound, stats: &mut HotStats) {

@@ -23,7 +23,6 @@
 
 pub mod align;
 pub mod calib;
-pub mod clock;
 pub mod config;
 pub mod convert;
 pub mod hot;
