@@ -77,6 +77,10 @@ pub struct EvalArgs {
     /// Physical constraint bound in degrees on both axes, or `off` (default 30).
     #[arg(long, value_name = "DEG|off")]
     physical: Option<String>,
+    /// Which task priors make the weak labels: both pooled (default), or only
+    /// the conversation or only the manipulation prior (the paper's OM prior).
+    #[arg(long, value_enum, default_value_t = PriorChoice::Both)]
+    prior: PriorChoice,
     /// Frame rate of idiap-txt inputs.
     #[arg(long, default_value_t = 30.0)]
     fps: f64,
@@ -155,6 +159,11 @@ pub fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
             every_seconds: args.refit_every_seconds,
         };
     }
+    (config.labels.conversation, config.labels.manipulation) = match args.prior {
+        PriorChoice::Both => (true, true),
+        PriorChoice::Conversation => (true, false),
+        PriorChoice::Manipulation => (false, true),
+    };
     if let Some(cue) = args.gaze_cue {
         config.labels.constraints.gaze_cue = Some(degrees("--gaze-cue", cue)?);
     }
@@ -171,6 +180,17 @@ pub fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
         };
     }
     Ok(config)
+}
+
+/// The task priors of `--prior`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum PriorChoice {
+    /// Conversation and manipulation labels pooled.
+    Both,
+    /// Only the conversation prior (Eq. 7).
+    Conversation,
+    /// Only the manipulation prior (Eq. 8).
+    Manipulation,
 }
 
 /// Runs `gazecal eval`.

@@ -207,6 +207,39 @@ fn same_seed_same_json() {
     assert_eq!(run("5"), run("5"));
 }
 
+#[test]
+fn prior_switch_splits_the_pooled_labels() {
+    if binary().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let rec = simulate(dir.path(), "manip-om", 1, 90, "om.jsonl");
+    let n_calib = |prior: &str| -> u64 {
+        let out = ok(&[
+            "eval", "--json", "--quiet", "--models", "cst", "--prior", prior, &rec,
+        ]);
+        let doc: Value = serde_json::from_str(&out).unwrap();
+        let row = doc["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["method"] == "prior")
+            .unwrap();
+        row["per_user"][0]["n_calib"].as_u64().unwrap()
+    };
+    let (both, conversation, manipulation) =
+        (n_calib("both"), n_calib("conversation"), n_calib("manipulation"));
+    assert!(
+        conversation > 0 && manipulation > 0,
+        "OM has speech and grasp/release labels"
+    );
+    assert_eq!(
+        both,
+        conversation + manipulation,
+        "pooling adds the two priors' labels"
+    );
+}
+
 const HEADER: &str = r#"{"type":"header","format":"gaze-session","version":1}"#;
 const TARGET: &str = r#"{"type":"target","t":1.0,"id":"p2","kind":"person","pos":[0.8,1.1,2.0]}"#;
 const GAZE: &str = r#"{"type":"gaze","t":1.0,"user":"p1","eye":[0.0,1.1,0.0],"head_rot":[1.0,0.0,0.0,0.0],"gaze":[0.2,-0.05],"head":[0.3,0.1]}"#;
