@@ -1,7 +1,6 @@
 //! Offline calibration (Sec. 4.7): the whole session's weak labels, one fit,
 //! every frame corrected with it.
 
-use crate::model::ModelKind;
 use crate::online::ModelChoice;
 use crate::robust::{fit_robust, Fit, FitError, FitScratch, RobustConfig};
 use crate::sample::SampleSet;
@@ -39,13 +38,5 @@ pub fn calibrate_offline<R: Rng + ?Sized>(
                 auto: Some(chosen),
             })
         }
-    }
-}
-
-/// Convenience: the model a [`ModelChoice`] names, `None` for `auto`.
-pub fn fixed_model(choice: ModelChoice) -> Option<ModelKind> {
-    match choice {
-        ModelChoice::Fixed(m) => Some(m),
-        ModelChoice::Auto => None,
     }
 }

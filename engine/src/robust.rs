@@ -132,7 +132,10 @@ pub struct FitScratch {
     /// `weights` in the shuffled order, in `f64` for exact medians.
     shuffled_weights: Vec<f64>,
     order: Vec<usize>,
+    /// Scratch for the filter's order statistic.
     residuals: Vec<f64>,
+    /// Each sample's residual size under the best proposal, per axis.
+    sizes: [Vec<f64>; 2],
     residuals32: Vec<f32>,
     pairs: Vec<(f64, f64)>,
     inliers: [Vec<bool>; 2],
@@ -259,17 +262,22 @@ pub fn fit_robust<R: Rng + ?Sized>(
     // Filter: keep what the best proposal explains at least as well as its
     // median — and never fewer samples than a proposal has, so that a small
     // set whose best half cannot determine the model still gets a fit.
-    let thresholds = filter_thresholds(set, &best_rows, config.residual, medians, subset, scratch);
-    let mut normal = [NormalEquations::new(), NormalEquations::new()];
     for axis in 0..2 {
+        scratch.sizes[axis].clear();
         scratch.inliers[axis].clear();
         scratch.inliers[axis].resize(n, false);
     }
     for i in 0..n {
         let size = residual_sizes(residual(set, i, &best_rows), config.residual);
+        scratch.sizes[0].push(size[0]);
+        scratch.sizes[1].push(size[1]);
+    }
+    let thresholds = filter_thresholds(&scratch.sizes, medians, subset, &mut scratch.residuals);
+    let mut normal = [NormalEquations::new(), NormalEquations::new()];
+    for i in 0..n {
         let (x, y) = regression_row(set, i, &design);
         for axis in 0..2 {
-            let keep = size[axis] <= thresholds[axis];
+            let keep = scratch.sizes[axis][i] <= thresholds[axis];
             scratch.inliers[axis][i] = keep;
             if keep {
                 normal[axis].add(x, y);
@@ -303,26 +311,22 @@ fn residual_sizes(r: [f64; 2], norm: ResidualNorm) -> [f64; 2] {
 }
 
 /// Per axis, the larger of the best proposal's weighted median and the
-/// `subset`-th smallest residual size.
+/// `subset`-th smallest residual size (`sizes`: each sample's, per axis;
+/// `work`: scratch space).
 fn filter_thresholds(
-    set: &SampleSet,
-    rows: &[[f64; WIDTH]; 2],
-    norm: ResidualNorm,
+    sizes: &[Vec<f64>; 2],
     medians: [f64; 2],
     subset: usize,
-    scratch: &mut FitScratch,
+    work: &mut Vec<f64>,
 ) -> [f64; 2] {
     let mut thresholds = medians;
     for (axis, threshold) in thresholds.iter_mut().enumerate() {
-        scratch.residuals.clear();
-        scratch
-            .residuals
-            .extend((0..set.len()).map(|i| residual_sizes(residual(set, i, rows), norm)[axis]));
-        let kept = scratch.residuals.iter().filter(|r| **r <= *threshold).count();
-        if kept < subset && subset <= scratch.residuals.len() {
-            let (_, kth, _) = scratch
-                .residuals
-                .select_nth_unstable_by(subset - 1, f64::total_cmp);
+        let sizes = &sizes[axis];
+        let kept = sizes.iter().filter(|r| **r <= *threshold).count();
+        if kept < subset && subset <= sizes.len() {
+            work.clear();
+            work.extend_from_slice(sizes);
+            let (_, kth, _) = work.select_nth_unstable_by(subset - 1, f64::total_cmp);
             *threshold = threshold.max(*kth);
         }
     }
@@ -471,7 +475,6 @@ fn shuffle_into<R: Rng + ?Sized>(set: &SampleSet, rng: &mut R, scratch: &mut Fit
     scratch
         .shuffled_weights
         .extend(order.iter().map(|&i| scratch.weights[i]));
-    scratch.residuals.resize(n, 0.0);
     scratch.residuals32.resize(n.div_ceil(LANES) * LANES, 0.0);
     scratch.pairs.resize(n, (0.0, 0.0));
 }

@@ -137,19 +137,6 @@ impl SampleSet {
         self.label.clear();
     }
 
-    /// Makes `self` a copy of `other` without reallocating when capacity
-    /// allows (used to hand a snapshot of an online set to a refit).
-    pub fn copy_from(&mut self, other: &SampleSet) {
-        self.clear();
-        self.gaze_yaw.extend_from_slice(&other.gaze_yaw);
-        self.gaze_pitch.extend_from_slice(&other.gaze_pitch);
-        self.head_yaw.extend_from_slice(&other.head_yaw);
-        self.head_pitch.extend_from_slice(&other.head_pitch);
-        self.target_yaw.extend_from_slice(&other.target_yaw);
-        self.target_pitch.extend_from_slice(&other.target_pitch);
-        self.label.extend_from_slice(&other.label);
-    }
-
     /// The labels, in storage order.
     pub fn labels(&self) -> &[TargetId] {
         &self.label

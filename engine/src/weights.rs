@@ -5,28 +5,22 @@ use crate::vfoa::TargetId;
 
 /// Fills `weights` with `w_i = 1 / (J · N_j)` for each label of `labels`,
 /// `J` the number of distinct labels and `N_j` the count of label `j`, so the
-/// weights sum to 1. `work` is reusable scratch space. Returns `J`.
+/// weights sum to 1. `work` is reusable scratch space and holds the distinct
+/// labels, sorted, afterwards. Returns `J`. Allocates only when the buffers
+/// grow.
 pub fn target_weights(labels: &[TargetId], weights: &mut Vec<f64>, work: &mut Vec<TargetId>) -> usize {
     work.clear();
     work.extend_from_slice(labels);
     work.sort_unstable();
-    // Run-length encode in place: work[..distinct] holds the distinct labels.
-    let mut counts: Vec<u32> = Vec::new();
-    let mut distinct = 0;
-    for i in 0..work.len() {
-        if i == 0 || work[i] != work[distinct - 1] {
-            work[distinct] = work[i];
-            distinct += 1;
-            counts.push(0);
-        }
-        counts[distinct - 1] += 1;
-    }
-    work.truncate(distinct);
+    let distinct = work.chunk_by(|a, b| a == b).count();
     weights.clear();
     weights.extend(labels.iter().map(|label| {
-        let k = work.binary_search(label).unwrap_or(0);
-        1.0 / (distinct as f64 * counts[k] as f64)
+        // N_j: the length of the label's run in the sorted copy.
+        let count = work.partition_point(|l| l <= label) - work.partition_point(|l| l < label);
+        1.0 / (distinct as f64 * count as f64)
     }));
+    // Leave the distinct labels in `work`, as documented.
+    work.dedup();
     distinct
 }
 

@@ -110,47 +110,26 @@ fn ordered_serving_equals_eval_online_and_lowers_the_error() {
     assert_eq!(live.len(), expected.len(), "every frame was served exactly once");
 
     let (mut calibrated, mut raw_err, mut cal_err, mut scored) = (0, 0.0, 0.0, 0);
+    // Every frame is compared (the first differences are reported together,
+    // which says more than the first alone) and, once calibrated, scored.
     let mut mismatches: Vec<(String, f64, bool, bool, f64)> = Vec::new();
     for sample in &live {
         let key = (sample.user.to_string(), sample.t.to_bits());
-        let Some((corrected, raw)) = expected.get(&key) else {
-            continue;
-        };
+        let (corrected, raw) = expected
+            .get(&key)
+            .unwrap_or_else(|| panic!("unexpected frame {key:?}"));
         let want = corrected.unwrap_or(*raw);
         let got = angles(sample.corrected[0], sample.corrected[1]);
         let diff = angular_distance(want, got);
         if diff >= TOLERANCE || sample.is_calibrated() != corrected.is_some() {
             mismatches.push((
-                key.0,
+                key.0.clone(),
                 sample.t,
                 sample.is_calibrated(),
                 corrected.is_some(),
                 diff.to_degrees(),
             ));
         }
-    }
-    mismatches.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let shown: Vec<_> = mismatches.iter().take(8).collect();
-    assert!(
-        mismatches.is_empty(),
-        "{} of {} frames differ; first: {shown:?}",
-        mismatches.len(),
-        live.len()
-    );
-    for sample in &live {
-        let key = (sample.user.to_string(), sample.t.to_bits());
-        let (corrected, raw) = expected
-            .get(&key)
-            .unwrap_or_else(|| panic!("unexpected frame {key:?}"));
-        assert_eq!(
-            sample.is_calibrated(),
-            corrected.is_some(),
-            "calibrated flag of {key:?}"
-        );
-        let want = corrected.unwrap_or(*raw);
-        let got = angles(sample.corrected[0], sample.corrected[1]);
-        let diff = angular_distance(want, got);
-        assert!(diff < TOLERANCE, "frame {key:?}: live {got:?} vs eval {want:?}");
         if corrected.is_some() {
             calibrated += 1;
             if let Some(t) = truth.get(&key) {
@@ -160,6 +139,14 @@ fn ordered_serving_equals_eval_online_and_lowers_the_error() {
             }
         }
     }
+    mismatches.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let shown: Vec<_> = mismatches.iter().take(8).collect();
+    assert!(
+        mismatches.is_empty(),
+        "{} of {} frames differ (user, t, live calibrated, eval calibrated, °): first {shown:?}",
+        mismatches.len(),
+        live.len()
+    );
     assert!(
         calibrated > live.len() / 2,
         "most frames are calibrated ({calibrated} of {})",

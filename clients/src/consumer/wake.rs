@@ -20,8 +20,10 @@ pub enum Wake {
     },
 }
 
-/// Waits for `poll` to yield a sample under `wake`, for at most `timeout`.
-pub(crate) fn wait_for<X>(
+/// Waits for `poll` to yield a sample under `wake`, for at most `timeout`: the one wake-up
+/// loop of every consumer (and of the latency bench's raw relays, so that floor and paths wait
+/// alike).
+pub fn wait_for<X>(
     wake: Wake,
     listener: &Listener<ipc::Service>,
     timeout: Duration,

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use gazecal_clients::clock::monotonic_ns;
-use gazecal_clients::consumer::{correct, CorrectedStream, LocalCorrector, Wake};
+use gazecal_clients::consumer::{correct, wait_for, CorrectedStream, LocalCorrector, Wake};
 use gazecal_clients::convert::Outgoing;
 use gazecal_clients::outlet::{Flow, Outlet};
 use gazecal_clients::transport::{self, IpcNode};
@@ -20,7 +20,6 @@ use gazecal_ipc_types::{
     qos, CorrectedGaze, GazeFrame, Payload, ServiceNames, StreamCode, Watermark, CORRECTED_FLAG_CALIBRATED,
 };
 use gazecal_service::{ServiceConfig, WakePolicy};
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -117,41 +116,6 @@ fn service(spec: &Spec) -> Result<()> {
 }
 
 // ---------------------------------------------------------------- waiting
-
-/// `poll` until it yields, under `wake`, for at most `timeout` (the consumers' policy of
-/// `gazecal_clients::consumer`, for the raw relay).
-fn wait_ipc<X>(
-    wake: Wake,
-    listener: &Listener<ipc::Service>,
-    timeout: Duration,
-    mut poll: impl FnMut() -> Result<Option<X>>,
-) -> Result<Option<X>> {
-    let start = Instant::now();
-    if let Some(x) = poll()? {
-        return Ok(Some(x));
-    }
-    let spin = match wake {
-        Wake::Blocking => Duration::ZERO,
-        Wake::Spinning => timeout,
-        Wake::Hybrid { spin } => spin.min(timeout),
-    };
-    while start.elapsed() < spin {
-        std::hint::spin_loop();
-        std::thread::yield_now();
-        if let Some(x) = poll()? {
-            return Ok(Some(x));
-        }
-    }
-    loop {
-        let Some(left) = timeout.checked_sub(start.elapsed()).filter(|d| !d.is_zero()) else {
-            return poll();
-        };
-        listener.timed_wait(|_| {}, left).context("timed_wait")?;
-        if let Some(x) = poll()? {
-            return Ok(Some(x));
-        }
-    }
-}
 
 /// One datagram under `wake` within `timeout` (the socket has a short read timeout set).
 fn recv_unix(sock: &UnixDatagram, buf: &mut [u8], wake: Wake, timeout: Duration) -> Result<Option<usize>> {
@@ -266,7 +230,7 @@ fn relay(spec: &Spec) -> Result<()> {
         .context("notifier")?;
     say("READY");
     while !stop.load(Ordering::Relaxed) {
-        let got = match wait_ipc(wake, &listener, RELAY_POLL, || {
+        let got = match wait_for(wake, &listener, RELAY_POLL, || {
             Ok(gaze.receive().context("receive")?.map(|s| (*s, monotonic_ns())))
         }) {
             Ok(got) => got,
@@ -355,7 +319,7 @@ fn consumer(spec: &Spec) -> Result<()> {
                 .listener_builder()
                 .create()?;
             Box::new(move |t| {
-                wait_ipc(wake, &listener, t, || {
+                wait_for(wake, &listener, t, || {
                     Ok(sub.receive()?.map(|s| Got::of_corrected(&s)))
                 })
             })
@@ -369,7 +333,7 @@ fn consumer(spec: &Spec) -> Result<()> {
                 .listener_builder()
                 .create()?;
             Box::new(move |t| {
-                wait_ipc(wake, &listener, t, || {
+                wait_for(wake, &listener, t, || {
                     Ok(sub.receive()?.map(|s| Got {
                         sequence: s.sequence,
                         source_ns: s.source_timestamp_ns,
