@@ -229,9 +229,9 @@ fn held_out_scores<R: Rng + ?Sized>(
 /// [`AutoConfig::rechoose_every`]), so that frequent refits stay cheap.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ModelSelector {
-    chosen: Option<(ModelKind, ChoiceReason)>,
-    refits_since_choice: u32,
-    size_at_choice: usize,
+    pub(crate) chosen: Option<(ModelKind, ChoiceReason)>,
+    pub(crate) refits_since_choice: u32,
+    pub(crate) size_at_choice: usize,
 }
 
 impl ModelSelector {

@@ -14,9 +14,9 @@ use rand::Rng;
 /// `(1 − 1/capacity)^k`.
 #[derive(Debug, Clone)]
 pub struct OnlineSet {
-    samples: SampleSet,
-    capacity: Option<usize>,
-    accepted: u64,
+    pub(crate) samples: SampleSet,
+    pub(crate) capacity: Option<usize>,
+    pub(crate) accepted: u64,
 }
 
 /// Where [`OnlineSet::push`] put a sample.
@@ -117,8 +117,8 @@ impl Default for RefitPolicy {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefitSchedule {
     policy: RefitPolicy,
-    new_samples: u32,
-    last_refit: Option<f64>,
+    pub(crate) new_samples: u32,
+    pub(crate) last_refit: Option<f64>,
 }
 
 impl RefitSchedule {
@@ -136,7 +136,9 @@ impl RefitSchedule {
         self.new_samples = self.new_samples.saturating_add(1);
     }
 
-    /// True when a refit is due at time `now`.
+    /// True when a refit is due at time `now`. Time going back before the
+    /// last refit (a session clock restarted, as after a service restart)
+    /// makes a time-based refit due rather than postponing it.
     pub fn due(&self, now: f64) -> bool {
         if self.new_samples == 0 {
             return false;
@@ -148,7 +150,7 @@ impl RefitSchedule {
         let by_time = self
             .policy
             .every_seconds
-            .is_some_and(|s| self.last_refit.is_none_or(|last| now - last >= s));
+            .is_some_and(|s| self.last_refit.is_none_or(|last| now - last >= s || now < last));
         let neither = self.policy.every_samples.is_none() && self.policy.every_seconds.is_none();
         by_count || by_time || neither
     }
@@ -212,13 +214,13 @@ impl Default for OnlineConfig {
 /// the live service runs the same steps with the refit on a worker.
 #[derive(Debug, Clone)]
 pub struct OnlineCalibrator<R> {
-    config: OnlineConfig,
-    set: OnlineSet,
-    schedule: RefitSchedule,
-    current: Option<Fit>,
-    selector: ModelSelector,
-    rng: R,
-    scratch: FitScratch,
+    pub(crate) config: OnlineConfig,
+    pub(crate) set: OnlineSet,
+    pub(crate) schedule: RefitSchedule,
+    pub(crate) current: Option<Fit>,
+    pub(crate) selector: ModelSelector,
+    pub(crate) rng: R,
+    pub(crate) scratch: FitScratch,
 }
 
 impl<R: Rng> OnlineCalibrator<R> {

@@ -29,6 +29,7 @@ pub mod hot;
 pub mod messages;
 pub mod registry;
 pub mod scene;
+pub mod store;
 
 pub use config::{ServiceConfig, Serving, WakePolicy, DEFAULT_TOML};
 

@@ -1,0 +1,603 @@
+//! The calibration store: one SQLite file per deployment holding each
+//! user's learned calibration (model, parameters, sample set, the position
+//! of their random generator), so that a restarted service — also after
+//! `kill -9` — and a returning user resume instead of starting cold.
+//!
+//! Why SQLite (through `rusqlite`, bundled): it is transactional and
+//! crash-safe (write-ahead log: a committed transaction survives the
+//! process being killed at any instruction), and — unlike redb or sled,
+//! which lock the file to one process — other processes may read it while
+//! the service writes, which is what `gazecal users list/export` do on a
+//! running service.
+//!
+//! Durability: `synchronous = NORMAL` in WAL mode. A transaction committed
+//! before the service process dies is never lost; after a power loss or an
+//! OS crash the last transactions before the last checkpoint's fsync may be.
+//! What is committed when is the persistence policy's business
+//! ([`crate::persist`]).
+//!
+//! Files are created owner-only (`0600`, directory `0700`) unless the
+//! configuration names a wider mode; SQLite gives its `-wal` and `-shm`
+//! files the database file's mode.
+
+use gazecal_engine::auto::ChoiceReason;
+use gazecal_engine::{CalibratorState, Fit, ModelKind, Params, Sample, TargetId};
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Version of the stored state's encoding; a row of another version is
+/// refused (named in the error), never misread.
+pub const STATE_VERSION: u32 = 1;
+
+/// Version of the table layout, kept in the `meta` table.
+const SCHEMA_VERSION: &str = "1";
+
+/// A stored fit (the parameters in use and the figures of the fit).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StoredFit {
+    /// The model.
+    pub model: ModelKind,
+    /// Parameters as rows `[a11 a12 b11 b12 c1; a21 a22 b21 b22 c2]`.
+    pub rows: [[f64; 5]; 2],
+    /// Samples in the set when fitted.
+    pub n_samples: u64,
+    /// Inliers per axis.
+    pub n_inliers: [u64; 2],
+    /// Weighted median of squared residuals per axis, rad².
+    pub median_sq_residual: [f64; 2],
+    /// Degenerate subsets skipped.
+    pub degenerate_subsets: u32,
+}
+
+/// One stored calibration sample; the label is an index into
+/// [`StoredUser::labels`] (target ids are per process, names are not).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StoredSample {
+    /// Gaze yaw, pitch; head yaw, pitch; target yaw, pitch (radians).
+    pub angles: [f64; 6],
+    /// Index of the label's name.
+    pub label: u32,
+}
+
+/// Position of a user's ChaCha8 generator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StoredRng {
+    /// Seed.
+    pub seed: [u8; 32],
+    /// Stream.
+    pub stream: u64,
+    /// Word position.
+    pub word_pos: u128,
+}
+
+/// Everything stored of one user.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoredUser {
+    /// Encoding version ([`STATE_VERSION`]).
+    pub version: u32,
+    /// The user's id.
+    pub id: String,
+    /// Parameter generation (how many refits produced parameters).
+    pub generation: u64,
+    /// Wall-clock time of this state, ms since the Unix epoch.
+    pub updated_unix_ms: u64,
+    /// The fit in use, if calibrated.
+    pub fit: Option<StoredFit>,
+    /// The automatic choice's model and reason.
+    pub chosen: Option<(ModelKind, ChoiceReason)>,
+    /// Refits since that choice.
+    pub refits_since_choice: u32,
+    /// Set size at that choice.
+    pub size_at_choice: u64,
+    /// Samples since the last refit.
+    pub new_samples: u32,
+    /// Session time of the last refit.
+    pub last_refit: Option<f64>,
+    /// Samples accepted in all.
+    pub accepted: u64,
+    /// Names of the targets the samples are labelled with.
+    pub labels: Vec<String>,
+    /// The sample set.
+    pub samples: Vec<StoredSample>,
+    /// The generator.
+    pub rng: StoredRng,
+}
+
+/// One line of [`Store::list`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UserSummary {
+    /// The user's id.
+    pub id: String,
+    /// Model in use (`null` while uncalibrated).
+    pub model: Option<String>,
+    /// Samples in the stored set.
+    pub sample_count: u64,
+    /// Parameter generation.
+    pub generation: u64,
+    /// Last update, ms since the Unix epoch.
+    pub updated_unix_ms: u64,
+}
+
+/// What went wrong with the store; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The directory or file could not be created or given its mode.
+    #[error("calibration store {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// SQLite refused an operation.
+    #[error("calibration store {path}: {source}")]
+    Sqlite {
+        /// The file.
+        path: PathBuf,
+        /// SQLite's error.
+        source: rusqlite::Error,
+    },
+    /// The file is a store of another layout version.
+    #[error("calibration store {path}: layout version {found}, this build reads {SCHEMA_VERSION}")]
+    Schema {
+        /// The file.
+        path: PathBuf,
+        /// The version found.
+        found: String,
+    },
+    /// A user's row cannot be decoded.
+    #[error("calibration store {path}: user {id}: {problem}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// The user.
+        id: String,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+/// An open store (see the module doc).
+#[derive(Debug)]
+pub struct Store {
+    conn: Connection,
+    path: PathBuf,
+}
+
+impl Store {
+    /// Opens or creates the store at `path`, creating a missing directory
+    /// (mode `0700`) and file with `mode` (e.g. `0o600`).
+    pub fn open(path: &Path, mode: u32) -> Result<Store, StoreError> {
+        let io = |source| StoreError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            if !dir.exists() {
+                use std::os::unix::fs::DirBuilderExt;
+                std::fs::DirBuilder::new()
+                    .recursive(true)
+                    .mode(if mode & 0o070 != 0 { 0o750 } else { 0o700 })
+                    .create(dir)
+                    .map_err(io)?;
+            }
+        }
+        {
+            use std::os::unix::fs::OpenOptionsExt;
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .mode(mode)
+                .open(path)
+                .map_err(io)?;
+        }
+        let conn = Connection::open(path).map_err(|source| StoreError::Sqlite {
+            path: path.to_owned(),
+            source,
+        })?;
+        let store = Store {
+            conn,
+            path: path.to_owned(),
+        };
+        store.configure()?;
+        store.create_tables()?;
+        Ok(store)
+    }
+
+    /// Opens an existing store for reading only (another process may be
+    /// writing it).
+    pub fn open_read_only(path: &Path) -> Result<Store, StoreError> {
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(|source| StoreError::Sqlite {
+            path: path.to_owned(),
+            source,
+        })?;
+        let store = Store {
+            conn,
+            path: path.to_owned(),
+        };
+        store
+            .conn
+            .busy_timeout(Duration::from_secs(5))
+            .map_err(|e| store.sql(e))?;
+        store.check_schema()?;
+        Ok(store)
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn sql(&self, source: rusqlite::Error) -> StoreError {
+        StoreError::Sqlite {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn configure(&self) -> Result<(), StoreError> {
+        self.conn
+            .busy_timeout(Duration::from_secs(5))
+            .map_err(|e| self.sql(e))?;
+        self.conn
+            .pragma_update(None, "journal_mode", "WAL")
+            .map_err(|e| self.sql(e))?;
+        self.conn
+            .pragma_update(None, "synchronous", "NORMAL")
+            .map_err(|e| self.sql(e))?;
+        Ok(())
+    }
+
+    fn create_tables(&self) -> Result<(), StoreError> {
+        self.conn
+            .execute_batch(
+                "CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+                 CREATE TABLE IF NOT EXISTS users (
+                     id TEXT PRIMARY KEY,
+                     model TEXT,
+                     sample_count INTEGER NOT NULL,
+                     generation INTEGER NOT NULL,
+                     updated_unix_ms INTEGER NOT NULL,
+                     state BLOB NOT NULL
+                 );",
+            )
+            .map_err(|e| self.sql(e))?;
+        self.conn
+            .execute(
+                "INSERT OR IGNORE INTO meta (key, value) VALUES ('schema', ?1)",
+                params![SCHEMA_VERSION],
+            )
+            .map_err(|e| self.sql(e))?;
+        self.check_schema()
+    }
+
+    fn check_schema(&self) -> Result<(), StoreError> {
+        let found: Option<String> = self
+            .conn
+            .query_row("SELECT value FROM meta WHERE key = 'schema'", [], |row| {
+                row.get(0)
+            })
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        match found {
+            Some(v) if v == SCHEMA_VERSION => Ok(()),
+            other => Err(StoreError::Schema {
+                path: self.path.clone(),
+                found: other.unwrap_or_else(|| "none".into()),
+            }),
+        }
+    }
+
+    /// Writes `users` in one transaction: all of them or, on error, none.
+    pub fn save<'a>(&mut self, users: impl IntoIterator<Item = &'a StoredUser>) -> Result<(), StoreError> {
+        let path = self.path.clone();
+        let sql = |source| StoreError::Sqlite {
+            path: path.clone(),
+            source,
+        };
+        let tx = self.conn.transaction().map_err(sql)?;
+        {
+            let mut insert = tx
+                .prepare_cached(
+                    "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, state)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6)
+                     ON CONFLICT(id) DO UPDATE SET model = ?2, sample_count = ?3, generation = ?4,
+                         updated_unix_ms = ?5, state = ?6",
+                )
+                .map_err(sql)?;
+            for user in users {
+                let blob = postcard::to_allocvec(user).map_err(|e| StoreError::Corrupt {
+                    path: path.clone(),
+                    id: user.id.clone(),
+                    problem: format!("cannot encode: {e}"),
+                })?;
+                insert
+                    .execute(params![
+                        user.id,
+                        user.fit.map(|f| f.model.name()),
+                        user.samples.len() as i64,
+                        user.generation as i64,
+                        user.updated_unix_ms as i64,
+                        blob
+                    ])
+                    .map_err(sql)?;
+            }
+        }
+        tx.commit().map_err(sql)
+    }
+
+    /// Deletes a user; true when they were stored.
+    pub fn delete(&mut self, id: &str) -> Result<bool, StoreError> {
+        let n = self
+            .conn
+            .execute("DELETE FROM users WHERE id = ?1", params![id])
+            .map_err(|e| self.sql(e))?;
+        Ok(n > 0)
+    }
+
+    /// One user's stored state, if any.
+    pub fn load(&self, id: &str) -> Result<Option<StoredUser>, StoreError> {
+        let blob: Option<Vec<u8>> = self
+            .conn
+            .query_row("SELECT state FROM users WHERE id = ?1", params![id], |row| {
+                row.get(0)
+            })
+            .optional()
+            .map_err(|e| self.sql(e))?;
+        let Some(blob) = blob else { return Ok(None) };
+        let corrupt = |problem: String| StoreError::Corrupt {
+            path: self.path.clone(),
+            id: id.to_owned(),
+            problem,
+        };
+        let user: StoredUser =
+            postcard::from_bytes(&blob).map_err(|e| corrupt(format!("cannot decode: {e}")))?;
+        if user.version != STATE_VERSION {
+            return Err(corrupt(format!(
+                "state version {}, this build reads {STATE_VERSION}",
+                user.version
+            )));
+        }
+        if user.id != id {
+            return Err(corrupt(format!("row holds the state of `{}`", user.id)));
+        }
+        if let Some(sample) = user
+            .samples
+            .iter()
+            .position(|s| s.label as usize >= user.labels.len())
+        {
+            return Err(corrupt(format!("sample {sample} names an unknown label")));
+        }
+        Ok(Some(user))
+    }
+
+    /// Every stored user, sorted by id.
+    pub fn list(&self) -> Result<Vec<UserSummary>, StoreError> {
+        let mut query = self
+            .conn
+            .prepare("SELECT id, model, sample_count, generation, updated_unix_ms FROM users ORDER BY id")
+            .map_err(|e| self.sql(e))?;
+        let rows = query
+            .query_map([], |row| {
+                Ok(UserSummary {
+                    id: row.get(0)?,
+                    model: row.get(1)?,
+                    sample_count: row.get::<_, i64>(2)? as u64,
+                    generation: row.get::<_, i64>(3)? as u64,
+                    updated_unix_ms: row.get::<_, i64>(4)? as u64,
+                })
+            })
+            .map_err(|e| self.sql(e))?;
+        rows.collect::<Result<Vec<_>, _>>().map_err(|e| self.sql(e))
+    }
+}
+
+impl StoredUser {
+    /// The stored form of a calibrator's `state`; `name_of` gives the name
+    /// of each label.
+    pub fn from_state<'n>(
+        id: &str,
+        state: &CalibratorState,
+        generation: u64,
+        rng: StoredRng,
+        updated_unix_ms: u64,
+        mut name_of: impl FnMut(TargetId) -> &'n str,
+    ) -> StoredUser {
+        let mut labels: Vec<String> = Vec::new();
+        let mut index_of: Vec<(TargetId, u32)> = Vec::new();
+        let samples = state
+            .samples
+            .iter()
+            .map(|s| {
+                let label = match index_of.iter().find(|(id, _)| *id == s.label) {
+                    Some((_, i)) => *i,
+                    None => {
+                        let i = labels.len() as u32;
+                        labels.push(name_of(s.label).to_owned());
+                        index_of.push((s.label, i));
+                        i
+                    }
+                };
+                StoredSample {
+                    angles: [s.gaze.x, s.gaze.y, s.head.x, s.head.y, s.target.x, s.target.y],
+                    label,
+                }
+            })
+            .collect();
+        StoredUser {
+            version: STATE_VERSION,
+            id: id.to_owned(),
+            generation,
+            updated_unix_ms,
+            fit: state.current.map(|f| StoredFit {
+                model: f.model,
+                rows: f.params.to_rows(),
+                n_samples: f.n_samples as u64,
+                n_inliers: f.n_inliers.map(|n| n as u64),
+                median_sq_residual: f.median_sq_residual,
+                degenerate_subsets: f.degenerate_subsets,
+            }),
+            chosen: state.chosen,
+            refits_since_choice: state.refits_since_choice,
+            size_at_choice: state.size_at_choice as u64,
+            new_samples: state.new_samples,
+            last_refit: state.last_refit,
+            accepted: state.accepted,
+            labels,
+            samples,
+            rng,
+        }
+    }
+
+    /// The calibrator state, with labels mapped to this process's ids by
+    /// `intern`.
+    pub fn to_state(&self, mut intern: impl FnMut(&str) -> TargetId) -> CalibratorState {
+        let ids: Vec<TargetId> = self.labels.iter().map(|name| intern(name)).collect();
+        let angle = |a: f64, b: f64| gazecal_engine::angles(a, b);
+        CalibratorState {
+            samples: self
+                .samples
+                .iter()
+                .map(|s| Sample {
+                    gaze: angle(s.angles[0], s.angles[1]),
+                    head: angle(s.angles[2], s.angles[3]),
+                    target: angle(s.angles[4], s.angles[5]),
+                    label: ids.get(s.label as usize).copied().unwrap_or(TargetId(u32::MAX)),
+                })
+                .collect(),
+            accepted: self.accepted,
+            current: self.fit.map(|f| Fit {
+                model: f.model,
+                params: Params::from_rows(f.rows),
+                n_samples: f.n_samples as usize,
+                n_inliers: f.n_inliers.map(|n| n as usize),
+                median_sq_residual: f.median_sq_residual,
+                degenerate_subsets: f.degenerate_subsets,
+            }),
+            chosen: self.chosen,
+            refits_since_choice: self.refits_since_choice,
+            size_at_choice: self.size_at_choice as usize,
+            new_samples: self.new_samples,
+            last_refit: self.last_refit,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn user(id: &str, n: usize) -> StoredUser {
+        StoredUser {
+            version: STATE_VERSION,
+            id: id.into(),
+            generation: 3,
+            updated_unix_ms: 1_700_000_000_000,
+            fit: Some(StoredFit {
+                model: ModelKind::LinGazeReg,
+                rows: [[0.9, 0.01, 0.0, 0.0, 0.05], [0.02, 1.1, 0.0, 0.0, -0.03]],
+                n_samples: n as u64,
+                n_inliers: [n as u64 / 2; 2],
+                median_sq_residual: [1e-4, 2e-4],
+                degenerate_subsets: 0,
+            }),
+            chosen: Some((ModelKind::LinGazeReg, ChoiceReason::HeldOut)),
+            refits_since_choice: 2,
+            size_at_choice: n as u64,
+            new_samples: 4,
+            last_refit: Some(12.5),
+            accepted: 2 * n as u64,
+            labels: vec!["alice".into(), "robot".into()],
+            samples: (0..n)
+                .map(|i| StoredSample {
+                    angles: [i as f64 * 1e-3, -0.1, 0.2, 0.0, 0.3, -0.2],
+                    label: (i % 2) as u32,
+                })
+                .collect(),
+            rng: StoredRng {
+                seed: [7; 32],
+                stream: 0,
+                word_pos: 123_456,
+            },
+        }
+    }
+
+    #[test]
+    fn saves_loads_lists_and_deletes() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/store.sqlite");
+        let mut store = Store::open(&path, 0o600).unwrap();
+        let (a, b) = (user("ann", 100), user("bob", 3));
+        store.save([&a, &b]).unwrap();
+        assert_eq!(store.load("ann").unwrap(), Some(a.clone()));
+        assert_eq!(store.load("nobody").unwrap(), None);
+        let mut a2 = a.clone();
+        a2.generation = 4;
+        a2.fit = None;
+        store.save([&a2]).unwrap();
+        // A second process reading while the first keeps it open.
+        let reader = Store::open_read_only(&path).unwrap();
+        let list = reader.list().unwrap();
+        assert_eq!(list.len(), 2);
+        assert_eq!(list[0].id, "ann");
+        assert_eq!(list[0].model, None);
+        assert_eq!(list[0].generation, 4);
+        assert_eq!(list[1].model.as_deref(), Some(ModelKind::LinGazeReg.name()));
+        assert_eq!(list[1].sample_count, 3);
+        assert!(store.delete("bob").unwrap());
+        assert!(!store.delete("bob").unwrap());
+        assert_eq!(reader.list().unwrap().len(), 1);
+    }
+
+    #[test]
+    fn files_are_owner_only_and_other_versions_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s/store.sqlite");
+        let mut store = Store::open(&path, 0o600).unwrap();
+        store.save([&user("ann", 2)]).unwrap();
+        for p in [path.clone(), path.with_extension("sqlite-wal")] {
+            let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o600, "{}", p.display());
+        }
+        let dir_mode = std::fs::metadata(path.parent().unwrap())
+            .unwrap()
+            .permissions()
+            .mode()
+            & 0o777;
+        assert_eq!(dir_mode, 0o700);
+        let mut bad = user("eve", 2);
+        bad.version = 99;
+        store.save([&bad]).unwrap();
+        let e = store.load("eve").unwrap_err().to_string();
+        assert!(e.contains("user eve") && e.contains("version 99"), "{e}");
+    }
+
+    #[test]
+    fn state_round_trips_through_names() {
+        let stored = user("ann", 10);
+        let mut names = vec!["x".to_string()];
+        let state = stored.to_state(|name| {
+            let id = names.iter().position(|n| n == name).unwrap_or_else(|| {
+                names.push(name.into());
+                names.len() - 1
+            });
+            TargetId(id as u32)
+        });
+        assert_eq!(
+            state.samples[1].label,
+            TargetId(2),
+            "robot interned after x and alice"
+        );
+        let back = StoredUser::from_state("ann", &state, 3, stored.rng, stored.updated_unix_ms, |id| {
+            names[id.0 as usize].as_str()
+        });
+        assert_eq!(back, stored);
+    }
+}
