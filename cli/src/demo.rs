@@ -85,7 +85,10 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         .map_or(0, |d| d.subsec_micros());
     let prefix = format!("gazecal-demo-{}-{nanos}", std::process::id());
     tracing::info!(%prefix, recording = %path.display(), "starting the service");
-    let mut service = ServiceChild::start(&prefix, &["--log", "warn"], &stop)?;
+    // A store of its own, so that every demo starts from cold users.
+    let store = dir.path().join("calibrations.sqlite");
+    let store = store.to_str().context("temporary directory path is not UTF-8")?;
+    let mut service = ServiceChild::start(&prefix, &["--log", "warn", "--store", store], &stop)?;
     let mut stream = CorrectedStream::open(&prefix, args.wake.wake())?;
     let mut launcher = live::launcher()?;
     launcher.args = ["--log", "warn", "publish"].map(String::from).to_vec();

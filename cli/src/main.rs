@@ -11,6 +11,7 @@ mod priors;
 mod replay;
 mod serve;
 mod simulate;
+mod users;
 mod watch;
 
 use clap::{Parser, Subcommand};
@@ -111,6 +112,15 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Convert idiap-txt files (one subject each) into one session recording.
     Convert(convert::ConvertArgs),
+    /// The calibration store: list, export or delete stored users.
+    ///
+    /// Works on the store of a running or a stopped service (`--store`, or
+    /// the path `gazecal serve` uses for the same `--config`/`--prefix`).
+    /// `list [--json]`: id, model, sample count and last update of everyone;
+    /// `export ID`: one user's whole calibration as JSON; `delete ID`: the
+    /// running service forgets them (memory and store), or, with no service
+    /// running, they are removed from the file.
+    Users(users::UsersArgs),
     /// Labelling statistics of the priors (paper Fig. 7–8): precision of the
     /// weak labels against the annotation and the share of frames kept,
     /// with and without the physical and gaze-cue constraints.
@@ -150,6 +160,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Convert(args) => convert::run(&args),
         Command::Priors(args) => priors::run(&args),
+        Command::Users(args) => users::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -18,6 +18,14 @@ pub struct ServeArgs {
     /// online` (overrides the file's `serving`); default: on arrival with the latest model.
     #[arg(long)]
     pub ordered: bool,
+    /// Calibration store: the SQLite file where every user's calibration is kept across
+    /// restarts (overrides the file's `[store] path`; default
+    /// `$XDG_STATE_HOME/gazecal/<prefix>.sqlite`). `gazecal users` reads and edits it.
+    #[arg(long, value_name = "FILE", conflicts_with = "no_store")]
+    pub store: Option<PathBuf>,
+    /// Keep nothing across restarts: every user starts cold each time.
+    #[arg(long)]
+    pub no_store: bool,
 }
 
 /// Runs the service until Ctrl-C or SIGTERM.
@@ -31,6 +39,12 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     }
     if args.ordered {
         config.serving = Serving::Ordered;
+    }
+    if let Some(path) = &args.store {
+        config.store.path = path.clone();
+    }
+    if args.no_store {
+        config.store.enabled = false;
     }
     gazecal_ipc_types::ServiceNames::new(&config.prefix)
         .with_context(|| format!("prefix {:?}", config.prefix))?;

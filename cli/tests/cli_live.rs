@@ -148,7 +148,7 @@ fn replay_into_serve_delivers_every_frame() {
     let prefix = unique_prefix("replay");
     let mut service = Guard(
         Command::new(BIN)
-            .args(["--log", "warn", "serve", "--prefix", &prefix])
+            .args(["--log", "warn", "serve", "--no-store", "--prefix", &prefix])
             .spawn()
             .unwrap(),
     );

@@ -12,7 +12,8 @@
 //!   recording with a shared start instant, for `gazecal replay`.
 //! - **Consumers** ([`consumer`]): [`consumer::CorrectedStream`] reads the service's corrected
 //!   gaze, [`consumer::LocalCorrector`] corrects raw gaze itself from the published parameters;
-//!   both with a choice of [`consumer::Wake`] policy.
+//!   both with a choice of [`consumer::Wake`] policy. [`control::ControlClient`] asks the
+//!   service's control API (as `gazecal users delete` does).
 //!
 //! Conventions shared with the calibration service: service names from
 //! [`ServiceNames`](gazecal_ipc_types::ServiceNames), QoS from [`gazecal_ipc_types::qos`], every
@@ -22,6 +23,7 @@
 
 pub mod clock;
 pub mod consumer;
+pub mod control;
 pub mod convert;
 pub mod outlet;
 pub mod publisher;

@@ -200,6 +200,12 @@ impl SessionAdapter {
         &self.interner
     }
 
+    /// The id of `name`, given one if new (e.g. for the labels of a
+    /// calibration resumed from a store, which name targets not yet seen).
+    pub fn intern(&mut self, name: &str) -> TargetId {
+        self.interner.intern(name)
+    }
+
     /// The current scene.
     pub fn scene(&self) -> &Scene {
         &self.scene

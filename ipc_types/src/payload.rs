@@ -240,6 +240,9 @@ codes! {
         ForceModel = 4,
         /// Set the refit policy of `user`, or of every user when `user` is empty.
         SetRefitPolicy = 5,
+        /// Forget `user` entirely: memory and the calibration store. A user
+        /// still served continues uncalibrated and learns afresh.
+        DeleteUser = 6,
     }
 }
 
@@ -766,8 +769,8 @@ payload! {
         pub op: u32,
         /// [`ModelCode`] for `ForceModel` (0: back to automatic choice); else 0.
         pub model: u32,
-        /// The user; required for `GetUser`, `ResetUser`, `ForceModel`; empty = every user for
-        /// `SetRefitPolicy`; empty for `ListUsers`.
+        /// The user; required for `GetUser`, `ResetUser`, `ForceModel`, `DeleteUser`; empty =
+        /// every user for `SetRefitPolicy`; empty for `ListUsers`.
         pub user: Id,
         /// `ListUsers`: index of the first user of the page.
         pub offset: u32,
@@ -801,7 +804,7 @@ impl ControlRequest {
         let user = Field::new("user");
         match op {
             ControlOp::ListUsers => empty_id(user, &self.user)?,
-            ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel => {
+            ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::DeleteUser => {
                 required_id(user, &self.user)?
             }
             ControlOp::SetRefitPolicy => {

@@ -11,7 +11,9 @@ use crate::align::{Aligner, Stream, Timed};
 use crate::config::{ServiceConfig, Serving};
 use crate::convert::{action_record, gaze_record, speech_record, target_record};
 use crate::messages::{Inbound, Outbound};
+use crate::persist::{rng_from, rng_state, unix_ms_now, Persistence};
 use crate::registry::SlotRef;
+use crate::store::StoredUser;
 use gazecal_engine::geometry::Angles;
 use gazecal_engine::prior::{Labelled, UserFrame};
 use gazecal_engine::vfoa::estimate_vfoa;
@@ -67,6 +69,15 @@ pub struct CalibStats {
     /// Refits that failed (not enough data, degenerate); the previous
     /// parameters stayed in use.
     pub failed_refits: u64,
+    /// Users resumed from the store.
+    pub resumed: u64,
+    /// Stored states that could not be read or resumed (the user started
+    /// cold; the error was logged).
+    pub resume_errors: u64,
+    /// Users written to the store on leaving (and freed from memory).
+    pub parked: u64,
+    /// Labels dropped because their user's calibration was not in memory.
+    pub labels_unplaced: u64,
 }
 
 /// One user's calibration.
@@ -74,6 +85,8 @@ pub struct CalibStats {
 struct UserCalibration {
     calibrator: OnlineCalibrator<EngineRng>,
     generation: u64,
+    /// Changed since last written to the store.
+    dirty: bool,
 }
 
 /// The calibration thread's state (see the module doc).
@@ -82,8 +95,13 @@ pub struct Calibration {
     config: ServiceConfig,
     aligner: Aligner<Item>,
     adapter: SessionAdapter,
-    /// Indexed like the adapter's users (order of first aligned frame).
-    users: Vec<UserCalibration>,
+    /// Indexed like the adapter's users (order of first aligned frame);
+    /// `None` while parked in the store (the user left).
+    users: Vec<Option<UserCalibration>>,
+    /// Calibrations resumed from the store for users the adapter has not
+    /// seen yet (taken when it adds them).
+    staged: HashMap<String, UserCalibration>,
+    persist: Option<Persistence>,
     /// Their names, same index.
     names: Vec<String>,
     /// Slot of each user name currently served.
@@ -93,12 +111,20 @@ pub struct Calibration {
 }
 
 impl Calibration {
-    /// Fresh state for `config`.
+    /// Fresh state for `config`, keeping nothing across restarts.
     pub fn new(config: ServiceConfig) -> Self {
+        Self::with_store(config, None)
+    }
+
+    /// Fresh state for `config` that resumes users from, and keeps them
+    /// in, `persist`.
+    pub fn with_store(config: ServiceConfig, persist: Option<Persistence>) -> Self {
         Calibration {
             aligner: Aligner::new(config.align_capacity, config.align_max_lag_s),
             adapter: SessionAdapter::new(config.labels),
             users: Vec::new(),
+            staged: HashMap::new(),
+            persist,
             names: Vec::new(),
             slots: HashMap::new(),
             stats: CalibStats::default(),
@@ -147,9 +173,11 @@ impl Calibration {
             Inbound::Joined { slot, user } => {
                 if let Ok(name) = user.as_str() {
                     self.slots.insert(name.to_owned(), slot);
-                    // A returning user keeps their calibration: republish it.
-                    if let Some(index) = self.adapter.user(name) {
-                        self.publish_params(index, name, slot, out);
+                    // A returning user keeps their calibration (from memory
+                    // or the store): publish it before their frames align.
+                    self.revive(name);
+                    if let Some(cal) = self.calibration_of(name) {
+                        publish_params(cal, name, slot, out);
                     }
                 }
                 Ok(())
@@ -157,11 +185,12 @@ impl Calibration {
             Inbound::Left { user, .. } => {
                 if let Ok(name) = user.as_str() {
                     self.slots.remove(name);
+                    self.park(name);
                 }
                 Ok(())
             }
             Inbound::Control(request) => {
-                self.control(&request);
+                self.control(&request, out);
                 Ok(())
             }
         };
@@ -190,6 +219,144 @@ impl Calibration {
         while let Some((_, item)) = self.aligner.pop(now) {
             self.process(item, out);
         }
+        if self.persist.as_ref().is_some_and(|p| p.due(now)) {
+            self.save_changed(false);
+            if let Some(p) = &mut self.persist {
+                p.flushed(now);
+            }
+        }
+    }
+
+    /// Writes every user in memory to the store and waits until it is
+    /// written (a clean stop).
+    pub fn close_store(&mut self) {
+        self.save_changed(true);
+        if let Some(p) = &mut self.persist {
+            p.close();
+        }
+    }
+
+    /// Sends the changed users (`all`: every user in memory) to the store.
+    fn save_changed(&mut self, all: bool) {
+        let Some(persist) = &mut self.persist else { return };
+        let interner = self.adapter.interner();
+        let mut batch = Vec::new();
+        let mut indices = Vec::new();
+        for (index, cal) in self.users.iter().enumerate() {
+            let Some(cal) = cal else { continue };
+            if cal.dirty || all {
+                let name = self.names.get(index).map_or("", String::as_str);
+                batch.push(std::sync::Arc::new(stored(name, cal, |id| interner.name(id))));
+                indices.push(index);
+            }
+        }
+        if batch.is_empty() {
+            return;
+        }
+        if persist.save(batch) {
+            for index in indices {
+                if let Some(Some(cal)) = self.users.get_mut(index) {
+                    cal.dirty = false;
+                }
+            }
+        }
+    }
+
+    /// The calibration of `name` in memory, if any.
+    fn calibration_of(&self, name: &str) -> Option<&UserCalibration> {
+        match self.adapter.user(name) {
+            Some(index) => self.users.get(index)?.as_ref(),
+            None => self.staged.get(name),
+        }
+    }
+
+    /// Brings `name`'s calibration back into memory from the store when it
+    /// is not there: parked after leaving, or stored by an earlier run.
+    fn revive(&mut self, name: &str) {
+        let index = self.adapter.user(name);
+        let in_memory = match index {
+            Some(i) => self.users.get(i).is_some_and(Option::is_some),
+            None => self.staged.contains_key(name),
+        };
+        if in_memory {
+            return;
+        }
+        let resumed = self.resume(name);
+        match index {
+            Some(i) => {
+                let cal = resumed.unwrap_or_else(|| self.cold(i));
+                if let Some(slot) = self.users.get_mut(i) {
+                    *slot = Some(cal);
+                }
+            }
+            None => {
+                if let Some(cal) = resumed {
+                    self.staged.insert(name.to_owned(), cal);
+                }
+            }
+        }
+    }
+
+    /// `name`'s calibration from the store, if stored and readable.
+    fn resume(&mut self, name: &str) -> Option<UserCalibration> {
+        let persist = self.persist.as_mut()?;
+        let stored = match persist.load(name) {
+            Ok(stored) => stored?,
+            Err(e) => {
+                self.stats.resume_errors += 1;
+                tracing::error!(
+                    user = name,
+                    "cannot read the stored calibration, starting cold: {e}"
+                );
+                return None;
+            }
+        };
+        let state = stored.to_state(|label| self.adapter.intern(label));
+        match OnlineCalibrator::resume(self.config.online, rng_from(&stored.rng), &state) {
+            Ok(calibrator) => {
+                self.stats.resumed += 1;
+                tracing::info!(
+                    user = name,
+                    samples = state.samples.len(),
+                    model = ?state.current.map(|f| f.model),
+                    "resumed the stored calibration"
+                );
+                Some(UserCalibration {
+                    calibrator,
+                    generation: stored.generation,
+                    dirty: false,
+                })
+            }
+            Err(e) => {
+                self.stats.resume_errors += 1;
+                tracing::error!(
+                    user = name,
+                    "the stored calibration is unusable, starting cold: {e}"
+                );
+                None
+            }
+        }
+    }
+
+    /// A new calibration for the adapter's user `index`.
+    fn cold(&self, index: usize) -> UserCalibration {
+        cold_calibration(&self.config, index)
+    }
+
+    /// Writes a leaving user to the store and frees their calibration.
+    fn park(&mut self, name: &str) {
+        let Some(index) = self.adapter.user(name) else {
+            return;
+        };
+        let Some(persist) = &mut self.persist else { return };
+        let Some(Some(cal)) = self.users.get(index) else {
+            return;
+        };
+        let interner = self.adapter.interner();
+        if persist.park(stored(name, cal, |id| interner.name(id))) {
+            self.users[index] = None;
+            self.stats.parked += 1;
+        }
     }
 
     fn process(&mut self, item: Item, out: &mut impl FnMut(Outbound)) {
@@ -207,9 +374,13 @@ impl Calibration {
             Item::Frame(frame, slot, receive_ns) => Some((frame, slot, receive_ns)),
             _ => None,
         };
+        if let Some(name) = current.and_then(|(f, ..)| f.user.as_str().ok().map(str::to_owned)) {
+            self.revive(&name);
+        }
         let mut sink = Sink {
             config: &self.config,
             users: &mut self.users,
+            staged: &mut self.staged,
             names: &mut self.names,
             current,
             threshold: self.threshold,
@@ -231,47 +402,42 @@ impl Calibration {
         }
         if let Some(user) = refitted {
             if let Some(name) = self.names.get(user) {
-                if let Some(slot) = self.slots.get(name).copied() {
-                    self.publish_params(user, name, slot, out);
+                if let (Some(slot), Some(Some(cal))) = (self.slots.get(name), self.users.get(user)) {
+                    publish_params(cal, name, *slot, out);
                 }
             }
         }
     }
 
-    fn publish_params(&self, user: usize, name: &str, slot: SlotRef, out: &mut impl FnMut(Outbound)) {
-        let Some(cal) = self.users.get(user) else { return };
-        let Some(fit) = cal.calibrator.current() else {
-            return;
-        };
-        let Ok(id) = Id::new(name) else { return };
-        let mut params = ModelParams::identity(id);
-        params.set_rows(fit.params.to_rows());
-        params.model = model_code(fit.model).code();
-        params.sample_count = cal.calibrator.set().len() as u32;
-        params.generation = cal.generation;
-        out(Outbound::Params { slot, params });
-    }
-
-    fn control(&mut self, request: &ControlRequest) {
+    fn control(&mut self, request: &ControlRequest, out: &mut impl FnMut(Outbound)) {
         let Ok(op) = request.op() else { return };
-        let everyone = request.user.as_str().map_or(true, str::is_empty);
-        let targets: Vec<usize> = if everyone {
-            (0..self.users.len()).collect()
-        } else {
-            request
-                .user
-                .as_str()
-                .ok()
-                .and_then(|name| self.adapter.user(name))
-                .into_iter()
-                .collect()
+        let named = request.user.as_str().ok().filter(|name| !name.is_empty());
+        if let (ControlOp::DeleteUser, Some(name)) = (op, named) {
+            self.delete_user(name, out);
+            return;
+        }
+        let targets: Vec<usize> = match named {
+            // Every user in memory (parked ones keep their settings).
+            None => (0..self.users.len()).collect(),
+            Some(name) => {
+                self.revive(name);
+                self.adapter.user(name).into_iter().collect()
+            }
         };
         for index in targets {
-            let Some(cal) = self.users.get_mut(index) else {
+            let Some(Some(cal)) = self.users.get_mut(index) else {
                 continue;
             };
+            cal.dirty = true;
             match op {
-                ControlOp::ResetUser => cal.calibrator.reset(),
+                ControlOp::ResetUser => {
+                    cal.calibrator.reset();
+                    cal.generation += 1;
+                    let name = self.names.get(index).map_or("", String::as_str);
+                    if let Some(slot) = self.slots.get(name) {
+                        publish_params(cal, name, *slot, out);
+                    }
+                }
                 ControlOp::ForceModel => {
                     let choice = ModelCode::from_code(request.model)
                         .and_then(model_kind)
@@ -286,12 +452,83 @@ impl Calibration {
             }
         }
     }
+
+    /// Forgets a user everywhere: memory, staging and the store. If they
+    /// are served, they continue uncalibrated and learn afresh.
+    fn delete_user(&mut self, name: &str, out: &mut impl FnMut(Outbound)) {
+        self.staged.remove(name);
+        if let Some(persist) = &mut self.persist {
+            persist.delete(name);
+        }
+        let Some(index) = self.adapter.user(name) else {
+            return;
+        };
+        let generation = self
+            .users
+            .get(index)
+            .and_then(Option::as_ref)
+            .map_or(0, |c| c.generation);
+        let mut fresh = self.cold(index);
+        fresh.generation = generation + 1;
+        // Not dirty: nothing is stored until they give new samples.
+        fresh.dirty = false;
+        if let Some(slot) = self.slots.get(name) {
+            publish_params(&fresh, name, *slot, out);
+        }
+        if let Some(entry) = self.users.get_mut(index) {
+            *entry = Some(fresh);
+        }
+        tracing::info!(user = name, "deleted");
+    }
+}
+
+/// The stored form of a user's calibration.
+fn stored<'n>(name: &str, cal: &UserCalibration, name_of: impl FnMut(TargetId) -> &'n str) -> StoredUser {
+    let state = cal.calibrator.state();
+    StoredUser::from_state(
+        name,
+        &state,
+        cal.generation,
+        rng_state(cal.calibrator.rng()),
+        unix_ms_now(),
+        name_of,
+    )
+}
+
+/// A user's calibration with no sample yet; its randomness depends only on
+/// the service's seed and the user's index, as in `gazecal eval`.
+fn cold_calibration(config: &ServiceConfig, index: usize) -> UserCalibration {
+    let row = Row {
+        method: Method::Prior,
+        model: Some(config.online.model),
+    };
+    let seed = task_seed(config.seed, 0, index, &row);
+    UserCalibration {
+        calibrator: OnlineCalibrator::new(config.online, seeded_rng(seed)),
+        generation: 0,
+        dirty: false,
+    }
+}
+
+/// Tells the IPC thread (and consumers) the parameters of `cal`, or that
+/// the user is uncalibrated (model `None`, identity parameters).
+fn publish_params(cal: &UserCalibration, name: &str, slot: SlotRef, out: &mut impl FnMut(Outbound)) {
+    let Ok(id) = Id::new(name) else { return };
+    let mut params = ModelParams::identity(id);
+    if let Some(fit) = cal.calibrator.current() {
+        params.set_rows(fit.params.to_rows());
+        params.model = model_code(fit.model).code();
+    }
+    params.sample_count = cal.calibrator.set().len() as u32;
+    params.generation = cal.generation;
+    out(Outbound::Params { slot, params });
 }
 
 /// The session adapter's callbacks during one record.
 struct Sink<'a> {
     config: &'a ServiceConfig,
-    users: &'a mut Vec<UserCalibration>,
+    users: &'a mut Vec<Option<UserCalibration>>,
+    staged: &'a mut HashMap<String, UserCalibration>,
     names: &'a mut Vec<String>,
     current: Option<(GazeFrame, SlotRef, u64)>,
     threshold: f64,
@@ -308,26 +545,23 @@ impl SessionSink for Sink<'_> {
             self.names.resize(user + 1, String::new());
         }
         self.names[user] = name.to_owned();
-        let row = Row {
-            method: Method::Prior,
-            model: Some(self.config.online.model),
-        };
-        let seed = task_seed(self.config.seed, 0, user, &row);
         while self.users.len() <= user {
-            self.users.push(UserCalibration {
-                calibrator: OnlineCalibrator::new(self.config.online, seeded_rng(seed)),
-                generation: 0,
-            });
+            let index = self.users.len();
+            self.users.push(Some(cold_calibration(self.config, index)));
+        }
+        if let Some(resumed) = self.staged.remove(name) {
+            self.users[user] = Some(resumed);
         }
     }
 
     fn frame(&mut self, user: usize, frame: &UserFrame, targets: &[TargetView]) {
-        let Some(cal) = self.users.get_mut(user) else {
+        let Some(Some(cal)) = self.users.get_mut(user) else {
             return;
         };
         if let Some(outcome) = cal.calibrator.refit_if_due(frame.t) {
             match outcome {
                 Ok(_) => {
+                    cal.dirty = true;
                     cal.generation += 1;
                     self.stats.refits += 1;
                     self.refitted = Some(user);
@@ -366,9 +600,14 @@ impl SessionSink for Sink<'_> {
     }
 
     fn label(&mut self, user: usize, label: &Labelled, _source: LabelSource) {
-        if let Some(cal) = self.users.get_mut(user) {
-            // Labels are finite (the adapter's frames were validated).
-            let _ = cal.calibrator.add_sample(label.sample);
+        match self.users.get_mut(user) {
+            Some(Some(cal)) => {
+                // Labels are finite (the adapter's frames were validated).
+                if cal.calibrator.add_sample(label.sample).is_ok() {
+                    cal.dirty = true;
+                }
+            }
+            _ => self.stats.labels_unplaced += 1,
         }
     }
 }

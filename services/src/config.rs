@@ -5,7 +5,7 @@
 use gazecal_engine::prior::LabelConfig;
 use gazecal_engine::{ModelChoice, OnlineConfig};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// How a waiting thread wakes up when a sample arrives.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -67,6 +67,54 @@ pub struct ServiceConfig {
     pub labels: LabelConfig,
     /// Online calibration: N_min, N_max, refit policy, model choice, fit.
     pub online: OnlineConfig,
+    /// Where user calibrations are kept across restarts.
+    pub store: StoreConfig,
+}
+
+/// Where and how user calibrations are kept across restarts (see
+/// `services/src/persist.rs` for the loss window).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StoreConfig {
+    /// Keep calibrations at all; off, a restart starts every user cold.
+    pub enabled: bool,
+    /// The store file; empty: `$XDG_STATE_HOME/gazecal/<prefix>.sqlite`
+    /// (`~/.local/state/gazecal/…` without `XDG_STATE_HOME`).
+    pub path: PathBuf,
+    /// Seconds between commits of changed users: at most this much
+    /// learning is lost when the service is killed.
+    pub flush_interval_s: f64,
+    /// Mode of the store's files: `0o600` owner only; `0o640` lets the
+    /// file's group read it (e.g. for `gazecal users list` by another
+    /// account of that group).
+    pub file_mode: u32,
+}
+
+impl Default for StoreConfig {
+    fn default() -> Self {
+        StoreConfig {
+            enabled: true,
+            path: PathBuf::new(),
+            flush_interval_s: 1.0,
+            file_mode: 0o600,
+        }
+    }
+}
+
+impl StoreConfig {
+    /// The store file for a deployment with service-name `prefix`.
+    pub fn resolve(&self, prefix: &str) -> PathBuf {
+        if !self.path.as_os_str().is_empty() {
+            return self.path.clone();
+        }
+        let base = std::env::var_os("XDG_STATE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/state")))
+            .unwrap_or_else(|| PathBuf::from("."));
+        base.join("gazecal")
+            .join(format!("{}.sqlite", prefix.replace('/', "_")))
+    }
 }
 
 impl Default for ServiceConfig {
@@ -86,6 +134,7 @@ impl Default for ServiceConfig {
                 model: ModelChoice::Auto,
                 ..OnlineConfig::default()
             },
+            store: StoreConfig::default(),
         }
     }
 }
@@ -165,6 +214,15 @@ impl ServiceConfig {
         }
         if self.align_capacity == 0 || self.align_max_lag_s.is_nan() || self.align_max_lag_s < 0.0 {
             return Err(invalid("align_capacity", "and align_max_lag_s must be positive"));
+        }
+        if self.store.flush_interval_s.is_nan() || self.store.flush_interval_s <= 0.0 {
+            return Err(invalid("store.flush_interval_s", "must be positive"));
+        }
+        if self.store.file_mode & !0o660 != 0 || self.store.file_mode & 0o600 != 0o600 {
+            return Err(invalid(
+                "store.file_mode",
+                "must give the owner read and write and nobody but the group anything (0o600 … 0o660)",
+            ));
         }
         if self.online.robust.iterations == 0 {
             return Err(invalid("online.robust.iterations", "must be at least 1"));
@@ -248,6 +306,16 @@ min_spread = 0.05235987755982989
 folds = 3
 margin = 0.05
 rechoose_every = 10
+
+# User calibrations kept across restarts and returns (README: reliability).
+[store]
+enabled = true
+# Empty: $XDG_STATE_HOME/gazecal/<prefix>.sqlite (~/.local/state/gazecal/…).
+path = ""
+# Seconds between commits of changed users: the most a kill -9 loses.
+flush_interval_s = 1.0
+# 0o600: owner only; 0o640 or 0o660 open it to the file's group.
+file_mode = 0o600
 "#;
 
 #[cfg(test)]

@@ -327,7 +327,8 @@ pub fn run(
                 Outbound::Params { slot, params } => {
                     let state = &mut slots[slot.index as usize];
                     if state.generation == slot.generation {
-                        state.params = Some(params);
+                        // Model `None`: the user is uncalibrated again (reset, deleted).
+                        state.params = (params.model != ModelCode::None.code()).then_some(params);
                         ports.params.send_copy(params).context("publish params")?;
                         let _ = ports.params_event.notify();
                     }
@@ -501,6 +502,13 @@ fn answer(
                 r
             }
         },
+        ControlOp::DeleteUser => {
+            // The user may be stored without being served: always forwarded.
+            forward(to_calib, Inbound::Control(*request), stats);
+            let mut r = ControlResponse::reply(request, Status::Ok);
+            r.set_message("forgotten from memory and the calibration store");
+            r
+        }
         ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::SetRefitPolicy => {
             let known = request.user.as_str().map_or(true, str::is_empty)
                 || registry.get(request.user.as_bytes()).is_some();

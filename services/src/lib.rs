@@ -27,11 +27,12 @@ pub mod config;
 pub mod convert;
 pub mod hot;
 pub mod messages;
+pub mod persist;
 pub mod registry;
 pub mod scene;
 pub mod store;
 
-pub use config::{ServiceConfig, Serving, WakePolicy, DEFAULT_TOML};
+pub use config::{ServiceConfig, Serving, StoreConfig, WakePolicy, DEFAULT_TOML};
 
 use anyhow::Context;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,6 +44,17 @@ const RING: usize = 1 << 16;
 
 /// Runs the service until `stop` is set; returns once both threads ended.
 pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
+    let persist = if config.store.enabled {
+        let path = config.store.resolve(&config.prefix);
+        let persist =
+            persist::Persistence::open(&path, config.store.file_mode, config.store.flush_interval_s)
+                .context("cannot open the calibration store (set [store] enabled = false to run without)")?;
+        tracing::info!(store = %path.display(), "calibrations are kept in the store");
+        Some(persist)
+    } else {
+        tracing::warn!("no calibration store: a restart starts every user cold");
+        None
+    };
     let (mut to_calib, mut inbound) = rtrb::RingBuffer::new(RING);
     let (mut outbound, mut from_calib) = rtrb::RingBuffer::new(RING);
     let calib_config = config.clone();
@@ -50,7 +62,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let calib = std::thread::Builder::new()
         .name("gazecal-calib".into())
         .spawn(move || {
-            let mut state = calib::Calibration::new(calib_config);
+            let mut state = calib::Calibration::with_store(calib_config, persist);
             let started = Instant::now();
             let mut dropped = 0u64;
             let mut send = |message| {
@@ -68,6 +80,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                 state.tick(now, &mut send);
                 if calib_stop.load(Ordering::Relaxed) && inbound.is_empty() {
                     state.flush(&mut send);
+                    state.close_store();
                     break;
                 }
                 if !any {

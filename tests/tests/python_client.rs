@@ -112,7 +112,7 @@ fn python_client_publishes_and_reads_corrected_gaze() {
     let prefix = unique_prefix();
     let mut service = Service(
         Command::new(service_binary())
-            .args(["--prefix", &prefix])
+            .args(["--prefix", &prefix, "--no-store"])
             .env(
                 "RUST_LOG",
                 std::env::var("SERVICE_LOG").unwrap_or_else(|_| "warn".into()),

@@ -24,6 +24,12 @@ struct Args {
     /// (overrides the file's `serving`).
     #[arg(long)]
     ordered: bool,
+    /// Calibration store file (overrides the file's `[store] path`).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_store")]
+    store: Option<PathBuf>,
+    /// Keep nothing across restarts (every user starts cold).
+    #[arg(long)]
+    no_store: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -44,6 +50,12 @@ fn main() -> anyhow::Result<()> {
     }
     if args.ordered {
         config.serving = gazecal_service::Serving::Ordered;
+    }
+    if let Some(path) = args.store {
+        config.store.path = path;
+    }
+    if args.no_store {
+        config.store.enabled = false;
     }
     let stop = Arc::new(AtomicBool::new(false));
     let handler_stop = Arc::clone(&stop);

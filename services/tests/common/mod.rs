@@ -33,6 +33,10 @@ impl ServiceProcess {
     pub fn start(prefix: &str, args: &[&str], config: Option<&Path>) -> ServiceProcess {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_gazecal-service"));
         cmd.args(["--prefix", prefix]).args(args);
+        // Tests keep nothing across runs unless they name a store.
+        if !args.contains(&"--store") {
+            cmd.arg("--no-store");
+        }
         if let Some(config) = config {
             cmd.arg("--config").arg(config);
         }

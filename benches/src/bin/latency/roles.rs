@@ -107,11 +107,12 @@ fn service(spec: &Spec) -> Result<()> {
             spin_us: HYBRID_SPIN_US,
         },
     };
-    let config = ServiceConfig {
+    let mut config = ServiceConfig {
         prefix: spec.prefix.clone(),
         wake,
         ..ServiceConfig::default()
     };
+    config.store.enabled = false;
     gazecal_service::run(config, stop)
 }
 

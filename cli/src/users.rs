@@ -1,0 +1,227 @@
+//! `gazecal users`: the calibration store of a running or stopped service.
+//!
+//! `list` and `export` read the store file directly (SQLite allows readers
+//! beside the service's writer). `delete` asks a running service to forget
+//! the user (memory and store, in the order of its own writes, so a save
+//! already queued cannot bring the user back) and waits until the store
+//! shows it; with no service running it deletes from the file itself.
+
+use anyhow::{bail, Context, Result};
+use gazecal_clients::control::ControlClient;
+use gazecal_ipc_types::{ControlOp, ControlRequest, Id, Status};
+use gazecal_service::store::{Store, UserSummary};
+use gazecal_service::ServiceConfig;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Options of `gazecal users`.
+#[derive(Debug, clap::Args)]
+pub struct UsersArgs {
+    #[command(subcommand)]
+    command: UsersCommand,
+    /// The store file. Default: the one `gazecal serve` uses with the same `--config` and
+    /// `--prefix` (`[store] path`, else `$XDG_STATE_HOME/gazecal/<prefix>.sqlite`).
+    #[arg(long, global = true, value_name = "FILE")]
+    store: Option<PathBuf>,
+    /// The service's configuration file (for its prefix and store path).
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// The service-name prefix of the deployment (overrides the file's; default `gazecal`).
+    #[arg(long, global = true, value_name = "P")]
+    prefix: Option<String>,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum UsersCommand {
+    /// Every stored user: id, model, sample count, last update.
+    List {
+        /// One JSON document on stdout: `{"store": …, "users": [{"id", "model",
+        /// "sample_count", "generation", "last_update", "updated_unix_ms"}]}`.
+        #[arg(long)]
+        json: bool,
+    },
+    /// One user's whole stored calibration as JSON on stdout (parameters, model choice,
+    /// samples with their target names, generator position).
+    Export {
+        /// The user's id.
+        id: String,
+    },
+    /// Forget a user: from the running service (if any) and the store. They start cold
+    /// if they come back.
+    Delete {
+        /// The user's id.
+        id: String,
+    },
+}
+
+/// Runs `gazecal users …`.
+pub fn run(args: &UsersArgs) -> Result<()> {
+    let mut config = match &args.config {
+        Some(path) => ServiceConfig::load(path).context("bad --config")?,
+        None => ServiceConfig::default(),
+    };
+    if let Some(prefix) = &args.prefix {
+        config.prefix = prefix.clone();
+    }
+    let path = args
+        .store
+        .clone()
+        .unwrap_or_else(|| config.store.resolve(&config.prefix));
+    match &args.command {
+        UsersCommand::List { json } => list(&path, *json),
+        UsersCommand::Export { id } => export(&path, id),
+        UsersCommand::Delete { id } => delete(&path, &config.prefix, id),
+    }
+}
+
+fn open(path: &std::path::Path) -> Result<Store> {
+    if !path.exists() {
+        bail!(
+            "no calibration store at {} (start `gazecal serve` once, or name it with --store)",
+            path.display()
+        );
+    }
+    Ok(Store::open_read_only(path)?)
+}
+
+fn list(path: &std::path::Path, json: bool) -> Result<()> {
+    let users = open(path)?.list()?;
+    if json {
+        let entries: Vec<serde_json::Value> = users.iter().map(summary_json).collect();
+        let doc = serde_json::json!({ "store": path.display().to_string(), "users": entries });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+        return Ok(());
+    }
+    println!("{} user(s) in {}", users.len(), path.display());
+    if users.is_empty() {
+        return Ok(());
+    }
+    println!(
+        "{:<24} {:<20} {:>8} {:>6}  last update (UTC)",
+        "id", "model", "samples", "gen"
+    );
+    for u in &users {
+        println!(
+            "{:<24} {:<20} {:>8} {:>6}  {}",
+            u.id,
+            u.model.as_deref().unwrap_or("(uncalibrated)"),
+            u.sample_count,
+            u.generation,
+            rfc3339(u.updated_unix_ms)
+        );
+    }
+    Ok(())
+}
+
+fn summary_json(u: &UserSummary) -> serde_json::Value {
+    serde_json::json!({
+        "id": u.id,
+        "model": u.model,
+        "sample_count": u.sample_count,
+        "generation": u.generation,
+        "last_update": rfc3339(u.updated_unix_ms),
+        "updated_unix_ms": u.updated_unix_ms,
+    })
+}
+
+fn export(path: &std::path::Path, id: &str) -> Result<()> {
+    let store = open(path)?;
+    let Some(user) = store.load(id)? else {
+        bail!("no user {id:?} in {}", path.display());
+    };
+    let mut doc = serde_json::to_value(&user)?;
+    if let Some(map) = doc.as_object_mut() {
+        map.insert("last_update".into(), rfc3339(user.updated_unix_ms).into());
+    }
+    println!("{}", serde_json::to_string_pretty(&doc)?);
+    Ok(())
+}
+
+fn delete(path: &std::path::Path, prefix: &str, id: &str) -> Result<()> {
+    let user = Id::new(id).with_context(|| format!("user id {id:?}"))?;
+    let stored = |path: &std::path::Path| -> Result<bool> {
+        Ok(path.exists() && Store::open_read_only(path)?.load(id)?.is_some())
+    };
+    if let Some(client) = ControlClient::connect(prefix)? {
+        let was_stored = stored(path)?;
+        let request = ControlRequest {
+            user,
+            ..ControlRequest::new(ControlOp::DeleteUser)
+        };
+        let response = client
+            .ask(request, Duration::from_secs(5))
+            .with_context(|| format!("asking the service {prefix:?} to delete {id:?}"))?;
+        if response.status() != Ok(Status::Ok) {
+            bail!(
+                "the service refused to delete {id:?}: {:?} {}",
+                response.status(),
+                response.message().unwrap_or("")
+            );
+        }
+        let started = Instant::now();
+        while stored(path)? {
+            if started.elapsed() > Duration::from_secs(10) {
+                bail!(
+                    "the service accepted the deletion but {id:?} is still in {}",
+                    path.display()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        println!(
+            "deleted {id:?} from the running service {prefix:?}{}",
+            if was_stored {
+                " and its store"
+            } else {
+                " (it was not stored)"
+            }
+        );
+        return Ok(());
+    }
+    if !path.exists() {
+        bail!(
+            "no service {prefix:?} is running and there is no store at {}",
+            path.display()
+        );
+    }
+    let mut store = Store::open(path, 0o600)?;
+    if !store.delete(id)? {
+        bail!("no user {id:?} in {}", path.display());
+    }
+    println!("deleted {id:?} from {} (no service was running)", path.display());
+    Ok(())
+}
+
+/// `YYYY-MM-DDTHH:MM:SS.mmmZ` of milliseconds since the Unix epoch.
+fn rfc3339(unix_ms: u64) -> String {
+    let secs = unix_ms / 1000;
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (proleptic Gregorian).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60,
+        unix_ms % 1000
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn rfc3339_dates() {
+        assert_eq!(super::rfc3339(0), "1970-01-01T00:00:00.000Z");
+        // 2026-12-12T11:04:35.250Z, from `date -d @1797073475`.
+        assert_eq!(super::rfc3339(1_797_073_475_250), "2026-12-12T11:04:35.250Z");
+        assert_eq!(super::rfc3339(951_782_400_000), "2000-02-29T00:00:00.000Z");
+    }
+}

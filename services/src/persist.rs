@@ -1,0 +1,271 @@
+//! When the calibration thread's users reach the store, on a thread of its
+//! own so that a slow disk never delays a refit.
+//!
+//! Policy (the loss window):
+//! - every `flush_interval_s` of wall time, each user whose calibration
+//!   changed since the last flush is written, all in one transaction;
+//! - a user who leaves (or expires) is written at once and their
+//!   calibrator freed from memory, so memory is bounded by the users
+//!   served at once, not by everyone ever seen;
+//! - on a clean stop every user is written before the service exits.
+//!
+//! So a `kill -9` loses at most the last `flush_interval_s` (plus one
+//! commit's duration) of samples and refits; an OS crash may lose what the
+//! store's durability note says ([`crate::store`]).
+//!
+//! The writer thread gets batches through a bounded channel. When it is
+//! full (the disk is slower than the flushes), the batch is not sent and
+//! its users stay marked as changed for the next flush; a failed commit is
+//! retried with the next batch. Users parked in a batch not yet committed
+//! are kept in memory until it is, so a user returning at once is never
+//! resumed from an older state.
+
+use crate::store::{Store, StoreError, StoredRng, StoredUser};
+use gazecal_engine::EngineRng;
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// Batches the writer may have queued.
+const QUEUE: usize = 16;
+
+/// Counters of the persistence.
+#[derive(Debug, Default)]
+pub struct PersistStats {
+    /// Transactions committed.
+    pub commits: AtomicU64,
+    /// User states written.
+    pub users_written: AtomicU64,
+    /// Commits that failed (retried with the next batch).
+    pub failures: AtomicU64,
+}
+
+enum Command {
+    Save(u64, Vec<Arc<StoredUser>>),
+    Delete(u64, String),
+}
+
+/// The calibration thread's handle on the store (see the module doc).
+pub struct Persistence {
+    reader: Store,
+    writer: Option<SyncSender<Command>>,
+    thread: Option<JoinHandle<()>>,
+    committed: Arc<AtomicU64>,
+    stats: Arc<PersistStats>,
+    next_seq: u64,
+    /// Parked users whose batch is not committed yet.
+    in_flight: HashMap<String, (u64, Arc<StoredUser>)>,
+    flush_interval_s: f64,
+    last_flush: f64,
+}
+
+impl std::fmt::Debug for Persistence {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Persistence")
+            .field("path", &self.reader.path())
+            .field("in_flight", &self.in_flight.len())
+            .finish()
+    }
+}
+
+impl Persistence {
+    /// Opens (or creates, with `mode`) the store at `path` and starts its
+    /// writer thread.
+    pub fn open(path: &Path, mode: u32, flush_interval_s: f64) -> Result<Persistence, StoreError> {
+        let mut store = Store::open(path, mode)?;
+        let reader = Store::open_read_only(path)?;
+        let (tx, rx) = sync_channel(QUEUE);
+        let committed = Arc::new(AtomicU64::new(0));
+        let stats = Arc::new(PersistStats::default());
+        let (thread_committed, thread_stats) = (Arc::clone(&committed), Arc::clone(&stats));
+        let thread = std::thread::Builder::new()
+            .name("gazecal-store".into())
+            .spawn(move || write_loop(&mut store, &rx, &thread_committed, &thread_stats))
+            .map_err(|source| StoreError::Io {
+                path: path.to_owned(),
+                source,
+            })?;
+        Ok(Persistence {
+            reader,
+            writer: Some(tx),
+            thread: Some(thread),
+            committed,
+            stats,
+            next_seq: 1,
+            in_flight: HashMap::new(),
+            flush_interval_s,
+            last_flush: f64::NEG_INFINITY,
+        })
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> &PersistStats {
+        &self.stats
+    }
+
+    /// True when a periodic flush is due at wall time `now`.
+    pub fn due(&self, now: f64) -> bool {
+        now - self.last_flush >= self.flush_interval_s
+    }
+
+    /// Notes that a periodic flush happened at `now`.
+    pub fn flushed(&mut self, now: f64) {
+        self.last_flush = now;
+    }
+
+    /// Queues a batch; false when the writer is backed up (nothing sent:
+    /// the caller keeps these users marked as changed).
+    pub fn save(&mut self, users: Vec<Arc<StoredUser>>) -> bool {
+        self.send(|seq| Command::Save(seq, users)).is_some()
+    }
+
+    /// Queues a leaving user's state and keeps it until committed; false
+    /// when the writer is backed up (the caller keeps the user in memory).
+    pub fn park(&mut self, user: StoredUser) -> bool {
+        let user = Arc::new(user);
+        let id = user.id.clone();
+        match self.send(|seq| Command::Save(seq, vec![Arc::clone(&user)])) {
+            Some(seq) => {
+                self.in_flight.insert(id, (seq, user));
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Queues the deletion of a user.
+    pub fn delete(&mut self, id: &str) {
+        self.in_flight.remove(id);
+        let id = id.to_owned();
+        // A deletion must not be dropped: wait for room if need be (rare,
+        // and only on the calibration thread).
+        let seq = self.next_seq;
+        self.next_seq += 1;
+        if let Some(tx) = &self.writer {
+            if tx.send(Command::Delete(seq, id)).is_err() {
+                tracing::error!("the store's writer thread is gone; a deletion was not written");
+            }
+        }
+    }
+
+    fn send(&mut self, command: impl FnOnce(u64) -> Command) -> Option<u64> {
+        let seq = self.next_seq;
+        let tx = self.writer.as_ref()?;
+        match tx.try_send(command(seq)) {
+            Ok(()) => {
+                self.next_seq += 1;
+                Some(seq)
+            }
+            Err(TrySendError::Full(_)) => None,
+            Err(TrySendError::Disconnected(_)) => {
+                tracing::error!("the store's writer thread is gone; calibrations are no longer saved");
+                None
+            }
+        }
+    }
+
+    /// A user's latest stored (or being stored) state.
+    pub fn load(&mut self, id: &str) -> Result<Option<Arc<StoredUser>>, StoreError> {
+        let committed = self.committed.load(Ordering::Acquire);
+        self.in_flight.retain(|_, (seq, _)| *seq > committed);
+        if let Some((_, user)) = self.in_flight.get(id) {
+            return Ok(Some(Arc::clone(user)));
+        }
+        Ok(self.reader.load(id)?.map(Arc::new))
+    }
+
+    /// Waits until everything queued is written, then stops the writer.
+    pub fn close(&mut self) {
+        self.writer = None;
+        if let Some(thread) = self.thread.take() {
+            if thread.join().is_err() {
+                tracing::error!("the store's writer thread panicked");
+            }
+        }
+    }
+}
+
+impl Drop for Persistence {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
+/// The writer thread: commits each batch (merged with any that failed
+/// before) and publishes the sequence number committed.
+fn write_loop(store: &mut Store, rx: &Receiver<Command>, committed: &AtomicU64, stats: &PersistStats) {
+    let mut retry: HashMap<String, Arc<StoredUser>> = HashMap::new();
+    while let Ok(command) = rx.recv() {
+        match command {
+            Command::Save(seq, users) => {
+                for user in users {
+                    retry.insert(user.id.clone(), user);
+                }
+                match store.save(retry.values().map(|u| &**u)) {
+                    Ok(()) => {
+                        stats.commits.fetch_add(1, Ordering::Relaxed);
+                        stats
+                            .users_written
+                            .fetch_add(retry.len() as u64, Ordering::Relaxed);
+                        retry.clear();
+                        committed.store(seq, Ordering::Release);
+                    }
+                    Err(e) => {
+                        stats.failures.fetch_add(1, Ordering::Relaxed);
+                        tracing::error!(
+                            users = retry.len(),
+                            "saving calibrations failed (will retry): {e}"
+                        );
+                    }
+                }
+            }
+            Command::Delete(seq, id) => {
+                retry.remove(&id);
+                match store.delete(&id) {
+                    Ok(_) => {
+                        if retry.is_empty() {
+                            committed.store(seq, Ordering::Release);
+                        }
+                    }
+                    Err(e) => {
+                        stats.failures.fetch_add(1, Ordering::Relaxed);
+                        tracing::error!(user = id, "deleting a calibration failed: {e}");
+                    }
+                }
+            }
+        }
+    }
+    if !retry.is_empty() {
+        if let Err(e) = store.save(retry.values().map(|u| &**u)) {
+            tracing::error!(users = retry.len(), "final save of calibrations failed: {e}");
+        }
+    }
+}
+
+/// The stored position of a generator.
+pub fn rng_state(rng: &EngineRng) -> StoredRng {
+    StoredRng {
+        seed: rng.get_seed(),
+        stream: rng.get_stream(),
+        word_pos: rng.get_word_pos(),
+    }
+}
+
+/// A generator at a stored position.
+pub fn rng_from(state: &StoredRng) -> EngineRng {
+    use rand::SeedableRng;
+    let mut rng = EngineRng::from_seed(state.seed);
+    rng.set_stream(state.stream);
+    rng.set_word_pos(state.word_pos);
+    rng
+}
+
+/// Milliseconds since the Unix epoch, now.
+pub fn unix_ms_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
