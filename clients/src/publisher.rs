@@ -131,6 +131,12 @@ pub struct PublisherArgs {
     /// its line and skip it).
     #[arg(long)]
     pub strict: bool,
+
+    /// Skip records already more than MS late by the session clock instead of sending them in
+    /// a burst: a publisher restarted mid-session with the original --start-at-ns then carries
+    /// on with the present, as a restarted sensor would (paced replays only).
+    #[arg(long, value_name = "MS")]
+    pub skip_late_ms: Option<u64>,
 }
 
 /// What a publisher process did.
@@ -142,6 +148,8 @@ pub struct Summary {
     pub invalid: u64,
     /// Records of other roles (and `truth` records), not published by this process.
     pub ignored: u64,
+    /// Own records skipped because they were already late (`--skip-late-ms`).
+    pub skipped_late: u64,
 }
 
 struct Outlets {
@@ -356,6 +364,7 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         };
         match payload {
             Ok(None) => summary.ignored += 1,
+            Ok(Some(payload)) if is_late(&pacer, payload.t(), args.skip_late_ms) => summary.skipped_late += 1,
             Ok(Some(payload)) => {
                 if let Some(t) = complete.filter(|t| marked.is_none_or(|m| *t > m)) {
                     outlets.mark(&node, t)?;
@@ -404,9 +413,17 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         sent = summary.sent,
         invalid = summary.invalid,
         ignored = summary.ignored,
+        skipped_late = summary.skipped_late,
         "replay done"
     );
     Ok(summary)
+}
+
+/// True when session time `t` was due more than `skip_late_ms` ago (never without the option or
+/// when unpaced).
+fn is_late(pacer: &Pacer, t: f64, skip_late_ms: Option<u64>) -> bool {
+    let Some(ms) = skip_late_ms else { return false };
+    !pacer.is_unpaced() && monotonic_ns().saturating_sub(pacer.due_ns(t)) > ms.saturating_mul(1_000_000)
 }
 
 /// Logs to stderr through `tracing`, filtered by `RUST_LOG` (default `info`); iceoryx2's own

@@ -12,7 +12,7 @@
 use crate::calib::{corrected_frame, to_angles};
 use crate::config::{ServiceConfig, Serving, WakePolicy};
 use crate::messages::{Inbound, Outbound};
-use crate::registry::{Lookup, Registry};
+use crate::registry::{Lookup, Registry, UserKey};
 use crate::scene::HotScene;
 use anyhow::Context;
 use gazecal_ipc_types::monotonic_ns;
@@ -173,6 +173,12 @@ struct SlotState {
     params: Option<ModelParams>,
 }
 
+/// The last parameters of users not served now (read from the store at
+/// start, and kept when a user leaves), so that a returning user's first
+/// frame is corrected with their model before the calibration thread has
+/// resumed them. Grows only when a user leaves, never per frame.
+pub type KnownParams = std::collections::HashMap<UserKey, ModelParams>;
+
 /// Runs the IPC thread until `stop` is set.
 pub fn run(
     config: &ServiceConfig,
@@ -180,6 +186,7 @@ pub fn run(
     to_calib: &mut rtrb::Producer<Inbound>,
     from_calib: &mut rtrb::Consumer<Outbound>,
     calib_thread: &Thread,
+    mut known: KnownParams,
 ) -> anyhow::Result<HotStats> {
     let names = ServiceNames::new(&config.prefix).context("service-name prefix")?;
     let ports = Ports::open(&names)?;
@@ -262,7 +269,7 @@ pub fn run(
                 Lookup::Joined(slot) => {
                     slots[slot.index as usize] = SlotState {
                         generation: slot.generation,
-                        params: None,
+                        params: known.get(frame.user.as_bytes()).copied(),
                     };
                     tracing::info!(user = %frame.user, slot = slot.index, "user joined");
                     forward(
@@ -340,6 +347,9 @@ pub fn run(
         while let Some(active) = ports.control.receive().context("control")? {
             work += 1;
             let request = *active;
+            if request.op() == Ok(ControlOp::DeleteUser) {
+                known.remove(request.user.as_bytes());
+            }
             let response = answer(&request, &registry, &slots, to_calib, &mut stats);
             active.send_copy(response).context("control response")?;
         }
@@ -353,7 +363,10 @@ pub fn run(
             registry.expire(now, |slot, key| {
                 let user = gazecal_ipc_types::Id::from_bytes(key);
                 tracing::info!(user = %user, "user expired");
-                slots[slot.index as usize].params = None;
+                match slots[slot.index as usize].params.take() {
+                    Some(params) => drop(known.insert(key, params)),
+                    None => drop(known.remove(&key)),
+                }
                 forward(to_calib, Inbound::Left { slot, user }, &mut stats);
             });
             // Late subscribers receive the parameter history on this call,

@@ -55,6 +55,10 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
         tracing::warn!("no calibration store: a restart starts every user cold");
         None
     };
+    let known = match &persist {
+        Some(_) => known_params(&config.store.resolve(&config.prefix))?,
+        None => hot::KnownParams::new(),
+    };
     let (mut to_calib, mut inbound) = rtrb::RingBuffer::new(RING);
     let (mut outbound, mut from_calib) = rtrb::RingBuffer::new(RING);
     let calib_config = config.clone();
@@ -91,7 +95,14 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             tracing::info!(?stats, dropped, "calibration thread done");
         })
         .context("cannot start the calibration thread")?;
-    let result = hot::run(&config, &stop, &mut to_calib, &mut from_calib, calib.thread());
+    let result = hot::run(
+        &config,
+        &stop,
+        &mut to_calib,
+        &mut from_calib,
+        calib.thread(),
+        known,
+    );
     stop.store(true, Ordering::Relaxed);
     calib.thread().unpark();
     let joined = calib.join();
@@ -101,4 +112,28 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
         anyhow::bail!("the calibration thread panicked");
     }
     Ok(())
+}
+
+/// Every stored user's model, for the IPC thread (see [`hot::KnownParams`]).
+fn known_params(path: &std::path::Path) -> anyhow::Result<hot::KnownParams> {
+    let fits = store::Store::open_read_only(path)
+        .and_then(|s| s.fits())
+        .context("cannot read the stored models")?;
+    let mut known = hot::KnownParams::with_capacity(fits.len() * 2);
+    for (name, fit, generation, samples) in fits {
+        let Ok(id) = gazecal_ipc_types::Id::new(&name) else {
+            tracing::warn!(user = name, "stored user id is not a valid IPC id; skipped");
+            continue;
+        };
+        let mut params = gazecal_ipc_types::ModelParams::identity(id);
+        params.set_rows(fit.rows);
+        params.model = calib::model_code(fit.model).code();
+        params.sample_count = samples.min(u64::from(u32::MAX)) as u32;
+        params.generation = generation;
+        if params.validate().is_ok() {
+            known.insert(*id.as_bytes(), params);
+        }
+    }
+    tracing::info!(users = known.len(), "stored models loaded");
+    Ok(known)
 }

@@ -264,6 +264,7 @@ impl Store {
                      sample_count INTEGER NOT NULL,
                      generation INTEGER NOT NULL,
                      updated_unix_ms INTEGER NOT NULL,
+                     fit BLOB,
                      state BLOB NOT NULL
                  );",
             )
@@ -305,18 +306,24 @@ impl Store {
         {
             let mut insert = tx
                 .prepare_cached(
-                    "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, state)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6)
+                    "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)
                      ON CONFLICT(id) DO UPDATE SET model = ?2, sample_count = ?3, generation = ?4,
-                         updated_unix_ms = ?5, state = ?6",
+                         updated_unix_ms = ?5, fit = ?6, state = ?7",
                 )
                 .map_err(sql)?;
             for user in users {
-                let blob = postcard::to_allocvec(user).map_err(|e| StoreError::Corrupt {
+                let encode_error = |e: postcard::Error| StoreError::Corrupt {
                     path: path.clone(),
                     id: user.id.clone(),
                     problem: format!("cannot encode: {e}"),
-                })?;
+                };
+                let blob = postcard::to_allocvec(user).map_err(encode_error)?;
+                let fit = user
+                    .fit
+                    .map(|f| postcard::to_allocvec(&f))
+                    .transpose()
+                    .map_err(encode_error)?;
                 insert
                     .execute(params![
                         user.id,
@@ -324,6 +331,7 @@ impl Store {
                         user.samples.len() as i64,
                         user.generation as i64,
                         user.updated_unix_ms as i64,
+                        fit,
                         blob
                     ])
                     .map_err(sql)?;
@@ -375,6 +383,37 @@ impl Store {
             return Err(corrupt(format!("sample {sample} names an unknown label")));
         }
         Ok(Some(user))
+    }
+
+    /// Every calibrated user's fit, generation and sample count, without
+    /// reading the sample sets: what the IPC thread needs to correct a
+    /// returning user's first frame with their stored model.
+    pub fn fits(&self) -> Result<Vec<(String, StoredFit, u64, u64)>, StoreError> {
+        let mut query = self
+            .conn
+            .prepare("SELECT id, fit, generation, sample_count FROM users WHERE fit IS NOT NULL")
+            .map_err(|e| self.sql(e))?;
+        let rows = query
+            .query_map([], |row| {
+                Ok((
+                    row.get::<_, String>(0)?,
+                    row.get::<_, Vec<u8>>(1)?,
+                    row.get::<_, i64>(2)? as u64,
+                    row.get::<_, i64>(3)? as u64,
+                ))
+            })
+            .map_err(|e| self.sql(e))?;
+        let mut fits = Vec::new();
+        for row in rows {
+            let (id, blob, generation, samples) = row.map_err(|e| self.sql(e))?;
+            let fit: StoredFit = postcard::from_bytes(&blob).map_err(|e| StoreError::Corrupt {
+                path: self.path.clone(),
+                id: id.clone(),
+                problem: format!("cannot decode the fit: {e}"),
+            })?;
+            fits.push((id, fit, generation, samples));
+        }
+        Ok(fits)
     }
 
     /// Every stored user, sorted by id.
@@ -550,6 +589,12 @@ mod tests {
         assert_eq!(list[0].generation, 4);
         assert_eq!(list[1].model.as_deref(), Some(ModelKind::LinGazeReg.name()));
         assert_eq!(list[1].sample_count, 3);
+        let fits = reader.fits().unwrap();
+        assert_eq!(fits.len(), 1, "ann is uncalibrated now");
+        assert_eq!(
+            (fits[0].0.as_str(), fits[0].1, fits[0].2),
+            ("bob", b.fit.unwrap(), 3)
+        );
         assert!(store.delete("bob").unwrap());
         assert!(!store.delete("bob").unwrap());
         assert_eq!(reader.list().unwrap().len(), 1);
