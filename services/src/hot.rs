@@ -83,6 +83,16 @@ impl Ports {
             .config(&Config::default())
             .create::<ipc::Service>()
             .context("cannot create the iceoryx2 node")?;
+        // Resources of crashed processes (a service killed with -9, a dead
+        // publisher) would hold ports and block names: removed before opening.
+        let cleanup = node.try_cleanup_dead_nodes();
+        if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
+            tracing::info!(
+                cleaned = cleanup.cleanups,
+                failed = cleanup.failed_cleanups,
+                "stale iceoryx2 nodes of crashed processes removed"
+            );
+        }
         macro_rules! pubsub {
             ($qos:expr, $name:expr, $t:ty) => {
                 $qos.apply(

@@ -9,6 +9,9 @@
 //!   error against the truth within 0.5° of the uninterrupted run's;
 //! - each publisher killed mid-stream and restarted: the service and the other streams carry
 //!   on, the restarted stream is served again, and no user loses their calibration.
+//! - a consumer process frozen with SIGSTOP (subscribed, never reading): the service and a
+//!   reading consumer carry on, every frame delivered (bounded buffers, oldest dropped for the
+//!   frozen one).
 //!
 //! (Registered as a test of the `gazecal` package, which builds the binary for it; kept out of
 //! `tests/tests/`, which the `gazecal-tests` package compiles without these dependencies.)
@@ -505,4 +508,63 @@ fn killed_publishers_restart_and_the_service_carries_on() {
     let users = Store::open_read_only(&store_path).unwrap().list().unwrap();
     assert_eq!(users.len(), 4);
     assert!(users.iter().all(|u| u.model.is_some()));
+}
+
+#[test]
+fn a_consumer_that_stops_reading_never_stalls_the_service() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let recording = simulate(dir.path(), 13);
+    let expected = gazecal_recording::RecordingReader::open(&recording)
+        .unwrap()
+        .filter(|r| matches!(r, Ok(gazecal_recording::Record::Gaze { .. })))
+        .count();
+    let prefix = unique_prefix("stall");
+    let (mut service, _) = serve(&prefix, &dir.path().join("store.sqlite"), None);
+    // A real consumer process (`gazecal watch`), frozen with SIGSTOP: it holds its
+    // subscriptions (corrected gaze, parameters) and never reads again.
+    let mut frozen = Guard(
+        Command::new(BIN)
+            .args(["--log", "warn", "watch", "--prefix", &prefix])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(frozen.alive(), "gazecal watch started");
+    // SAFETY: a signal to our own child.
+    unsafe { libc::kill(frozen.0.id() as i32, libc::SIGSTOP) };
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let consumer = consume(&prefix, Arc::clone(&stop));
+    let start = gazecal_clients::clock::monotonic_ns() + 500_000_000;
+    let mut publishers: Vec<Guard> = ROLES
+        .iter()
+        .map(|r| publish(r, &recording, &prefix, start))
+        .collect();
+    for p in &mut publishers {
+        assert!(p.wait_exit(Duration::from_secs(60)).success());
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    stop.store(true, Ordering::Relaxed);
+    let got = consumer.join().unwrap();
+    assert!(service.alive(), "the service is alive");
+    assert!(service.interrupt_and_wait().success(), "and stops cleanly");
+    // SAFETY: a signal to our own child.
+    unsafe { libc::kill(frozen.0.id() as i32, libc::SIGCONT) };
+
+    // The reading consumer got every frame, without a stall, although the frozen one's
+    // buffers overflowed many times (a 256-frame buffer against 4 × 30 Hz × 36 s).
+    let received: usize = got.values().map(Vec::len).sum();
+    assert_eq!(received, expected, "every frame reached the reading consumer");
+    for (user, frames) in &got {
+        for w in frames.windows(2) {
+            let gap = w[1].at.duration_since(w[0].at);
+            assert!(
+                gap < Duration::from_millis(750),
+                "{user}: a {gap:?} stall at t = {:.2}",
+                w[0].t
+            );
+        }
+    }
 }
