@@ -88,6 +88,8 @@ pub struct StoreConfig {
     /// file's group read it (e.g. for `gazecal users list` by another
     /// account of that group).
     pub file_mode: u32,
+    /// Group given the store (name or number); empty: the creator's.
+    pub group: String,
 }
 
 impl Default for StoreConfig {
@@ -97,6 +99,7 @@ impl Default for StoreConfig {
             path: PathBuf::new(),
             flush_interval_s: 1.0,
             file_mode: 0o600,
+            group: String::new(),
         }
     }
 }
@@ -316,6 +319,8 @@ path = ""
 flush_interval_s = 1.0
 # 0o600: owner only; 0o640 or 0o660 open it to the file's group.
 file_mode = 0o600
+# Group given the store's directory and files (name or number); empty: yours.
+group = ""
 "#;
 
 #[cfg(test)]

@@ -46,9 +46,14 @@ const RING: usize = 1 << 16;
 pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let persist = if config.store.enabled {
         let path = config.store.resolve(&config.prefix);
-        let persist =
-            persist::Persistence::open(&path, config.store.file_mode, config.store.flush_interval_s)
-                .context("cannot open the calibration store (set [store] enabled = false to run without)")?;
+        let group = Some(config.store.group.as_str()).filter(|g| !g.is_empty());
+        let persist = persist::Persistence::open(
+            &path,
+            config.store.file_mode,
+            group,
+            config.store.flush_interval_s,
+        )
+        .context("cannot open the calibration store (set [store] enabled = false to run without)")?;
         tracing::info!(store = %path.display(), "calibrations are kept in the store");
         Some(persist)
     } else {

@@ -72,10 +72,18 @@ impl std::fmt::Debug for Persistence {
 }
 
 impl Persistence {
-    /// Opens (or creates, with `mode`) the store at `path` and starts its
-    /// writer thread.
-    pub fn open(path: &Path, mode: u32, flush_interval_s: f64) -> Result<Persistence, StoreError> {
+    /// Opens (or creates, with `mode`, given to `group` if any) the store
+    /// at `path` and starts its writer thread.
+    pub fn open(
+        path: &Path,
+        mode: u32,
+        group: Option<&str>,
+        flush_interval_s: f64,
+    ) -> Result<Persistence, StoreError> {
         let mut store = Store::open(path, mode)?;
+        if let Some(group) = group {
+            store.give_to_group(group)?;
+        }
         let reader = Store::open_read_only(path)?;
         let (tx, rx) = sync_channel(QUEUE);
         let committed = Arc::new(AtomicU64::new(0));

@@ -234,6 +234,38 @@ impl Store {
         &self.path
     }
 
+    /// Gives the store's directory and files to the group `group` and makes
+    /// the directory set-group-id, so that the files SQLite creates later
+    /// (`-wal`, `-shm`) belong to it too. With a `file_mode` of `0o640` or
+    /// `0o660` the group's members may then read (or write) the store.
+    pub fn give_to_group(&self, group: &str) -> Result<(), StoreError> {
+        let io = |source| StoreError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        let gid = group_id(group).map_err(io)?;
+        let dir = self
+            .path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let mut paths = vec![dir.to_owned(), self.path.clone()];
+        for suffix in ["-wal", "-shm"] {
+            let mut name = self.path.clone().into_os_string();
+            name.push(suffix);
+            paths.push(PathBuf::from(name));
+        }
+        for path in paths.iter().filter(|p| p.exists()) {
+            std::os::unix::fs::chown(path, None, Some(gid)).map_err(|source| StoreError::Io {
+                path: path.clone(),
+                source,
+            })?;
+        }
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(dir).map_err(io)?.permissions().mode() & 0o7777;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(mode | 0o2000 | 0o050)).map_err(io)
+    }
+
     fn sql(&self, source: rusqlite::Error) -> StoreError {
         StoreError::Sqlite {
             path: self.path.clone(),
@@ -437,6 +469,39 @@ impl Store {
     }
 }
 
+/// The id of the group named `name` (or given by number).
+fn group_id(name: &str) -> std::io::Result<u32> {
+    if let Ok(gid) = name.parse::<u32>() {
+        return Ok(gid);
+    }
+    let c_name = std::ffi::CString::new(name)
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "group name contains NUL"))?;
+    let mut group: libc::group = unsafe { std::mem::zeroed() };
+    let mut buffer = vec![0 as libc::c_char; 16 * 1024];
+    let mut result: *mut libc::group = std::ptr::null_mut();
+    // SAFETY: every pointer is valid for the call; the buffer outlives it and its length is
+    // passed; `result` is only read after the call.
+    let rc = unsafe {
+        libc::getgrnam_r(
+            c_name.as_ptr(),
+            &mut group,
+            buffer.as_mut_ptr(),
+            buffer.len(),
+            &mut result,
+        )
+    };
+    if rc != 0 {
+        return Err(std::io::Error::from_raw_os_error(rc));
+    }
+    if result.is_null() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            format!("no group named {name:?}"),
+        ));
+    }
+    Ok(group.gr_gid)
+}
+
 impl StoredUser {
     /// The stored form of a calibrator's `state`; `name_of` gives the name
     /// of each label.
@@ -622,6 +687,34 @@ mod tests {
         store.save([&bad]).unwrap();
         let e = store.load("eve").unwrap_err().to_string();
         assert!(e.contains("user eve") && e.contains("version 99"), "{e}");
+    }
+
+    #[test]
+    fn a_named_group_gets_the_store_and_its_directory_is_set_group_id() {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("g/store.sqlite");
+        let mut store = Store::open(&path, 0o640).unwrap();
+        store.save([&user("ann", 2)]).unwrap();
+        // The current process's own group, by name: always allowed.
+        let gid = unsafe { libc::getegid() };
+        let name = unsafe { std::ffi::CStr::from_ptr((*libc::getgrgid(gid)).gr_name) }
+            .to_str()
+            .unwrap()
+            .to_owned();
+        store.give_to_group(&name).unwrap();
+        let dir_meta = std::fs::metadata(path.parent().unwrap()).unwrap();
+        assert_eq!(dir_meta.permissions().mode() & 0o7777, 0o2750);
+        assert_eq!(std::fs::metadata(&path).unwrap().gid(), gid);
+        assert_eq!(
+            std::fs::metadata(&path).unwrap().permissions().mode() & 0o777,
+            0o640
+        );
+        let e = store
+            .give_to_group("no-such-group-gazecal")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no group named"), "{e}");
     }
 
     #[test]
