@@ -213,6 +213,18 @@ impl Record {
         }
     }
 
+    /// The record's time `t`, to change (e.g. to shift a session in time).
+    pub fn t_mut(&mut self) -> &mut f64 {
+        match self {
+            Record::Target { t, .. }
+            | Record::TargetGone { t, .. }
+            | Record::Gaze { t, .. }
+            | Record::Speech { t, .. }
+            | Record::Action { t, .. }
+            | Record::Truth { t, .. } => t,
+        }
+    }
+
     /// The record's `type` value as written in the file, e.g. `target_gone`.
     pub fn type_name(&self) -> &'static str {
         match self {

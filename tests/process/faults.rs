@@ -95,11 +95,16 @@ impl Drop for Guard {
 }
 
 fn simulate(dir: &Path, seed: u64) -> PathBuf {
+    simulate_for(dir, seed, SESSION_S)
+}
+
+/// A simulated meeting4 of `seconds`.
+fn simulate_for(dir: &Path, seed: u64, seconds: f64) -> PathBuf {
     let path = dir.join(format!("meeting4-{seed}.jsonl"));
     let status = Command::new(BIN)
         .args(["--log", "warn", "simulate", "--scenario", "meeting4", "--seed"])
         .arg(seed.to_string())
-        .args(["--duration", &SESSION_S.to_string(), "-o"])
+        .args(["--duration", &seconds.to_string(), "-o"])
         .arg(&path)
         .status()
         .unwrap();
@@ -110,12 +115,21 @@ fn simulate(dir: &Path, seed: u64) -> PathBuf {
 /// `gazecal serve` on `prefix` with `store` (and the calibration seed `seed`, default 0),
 /// once its last service (the params event) exists.
 fn serve(prefix: &str, store: &Path, seed: Option<u64>) -> (Guard, Instant) {
+    serve_with(
+        prefix,
+        store,
+        &seed.map(|s| format!("seed = {s}\n")).unwrap_or_default(),
+    )
+}
+
+/// [`serve`] with the configuration text `toml`.
+fn serve_with(prefix: &str, store: &Path, toml: &str) -> (Guard, Instant) {
     let mut cmd = Command::new(BIN);
     cmd.args(["--log", "warn", "serve", "--prefix", prefix, "--store"])
         .arg(store);
-    if let Some(seed) = seed {
+    if !toml.is_empty() {
         let config = store.with_extension("toml");
-        std::fs::write(&config, format!("seed = {seed}\n")).unwrap();
+        std::fs::write(&config, toml).unwrap();
         cmd.arg("--config").arg(config);
     }
     let child = cmd.spawn().unwrap();
@@ -140,10 +154,15 @@ const ROLES: [&str; 3] = ["estimator", "scene", "context"];
 /// One publisher process of `role`, paced at [`SPEED`] from the shared `start_ns`; records
 /// more than 100 ms late are skipped (what a restarted sensor does).
 fn publish(role: &str, recording: &Path, prefix: &str, start_ns: u64) -> Guard {
+    publish_at(role, recording, prefix, start_ns, SPEED)
+}
+
+/// [`publish`] at `speed`.
+fn publish_at(role: &str, recording: &Path, prefix: &str, start_ns: u64, speed: f64) -> Guard {
     let child = Command::new(BIN)
         .args(["--log", "warn", "publish", "--role", role, "--recording"])
         .arg(recording)
-        .args(["--prefix", prefix, "--speed", &SPEED.to_string()])
+        .args(["--prefix", prefix, "--speed", &speed.to_string()])
         .args(["--start-at-ns", &start_ns.to_string(), "--skip-late-ms", "100"])
         .spawn()
         .unwrap();
@@ -566,5 +585,86 @@ fn a_consumer_that_stops_reading_never_stalls_the_service() {
                 w[0].t
             );
         }
+    }
+}
+
+#[test]
+fn a_returning_user_resumes_from_the_stored_model() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate_for(dir.path(), 14, 20.0);
+    // The same people 40 s later (another meeting of the same group).
+    let second = dir.path().join("later.jsonl");
+    {
+        use gazecal_recording::{RecordingReader, RecordingWriter};
+        let reader = RecordingReader::open(&first).unwrap();
+        let mut writer = RecordingWriter::create(&second).unwrap();
+        writer.write_header(reader.header()).unwrap();
+        for record in reader {
+            let mut record = record.unwrap();
+            *record.t_mut() += 40.0;
+            writer.write(&record).unwrap();
+        }
+        writer.finish().unwrap();
+    }
+    let prefix = unique_prefix("return");
+    let store_path = dir.path().join("store.sqlite");
+    let (mut service, _) = serve_with(&prefix, &store_path, "idle_timeout_s = 1.0\n");
+    let stop = Arc::new(AtomicBool::new(false));
+    let consumer = consume(&prefix, Arc::clone(&stop));
+    let replay = |recording: &Path| {
+        let start = gazecal_clients::clock::monotonic_ns() + 300_000_000;
+        let mut publishers: Vec<Guard> = ROLES
+            .iter()
+            .map(|r| publish_at(r, recording, &prefix, start, 4.0))
+            .collect();
+        for p in &mut publishers {
+            assert!(p.wait_exit(Duration::from_secs(60)).success());
+        }
+    };
+    replay(&first);
+    // Everyone leaves: after the idle timeout they are expired, written and freed.
+    std::thread::sleep(Duration::from_millis(2500));
+    let control = gazecal_clients::control::ControlClient::connect(&prefix)
+        .unwrap()
+        .unwrap();
+    let served = control
+        .ask(
+            gazecal_ipc_types::ControlRequest::new(gazecal_ipc_types::ControlOp::ListUsers),
+            Duration::from_secs(5),
+        )
+        .unwrap();
+    assert_eq!(served.total, 0, "every user expired");
+    let stored: HashMap<String, u64> = Store::open_read_only(&store_path)
+        .unwrap()
+        .list()
+        .unwrap()
+        .into_iter()
+        .filter(|u| u.model.is_some())
+        .map(|u| (u.id, u.generation))
+        .collect();
+    // (In 20 s the one who speaks most may not have enough labels yet.)
+    assert!(stored.len() >= 3, "the users parked calibrated: {stored:?}");
+
+    replay(&second);
+    std::thread::sleep(Duration::from_millis(300));
+    stop.store(true, Ordering::Relaxed);
+    assert!(service.interrupt_and_wait().success());
+    let got = consumer.join().unwrap();
+    for (user, generation) in &stored {
+        let back: Vec<&Got> = got[user].iter().filter(|g| g.t >= 40.0).collect();
+        let first_back = back
+            .first()
+            .unwrap_or_else(|| panic!("{user} not served on return"));
+        assert!(
+            first_back.calibrated && first_back.generation >= *generation,
+            "{user}: first frame back calibrated with the stored generation {generation} (got {}, calibrated {})",
+            first_back.generation,
+            first_back.calibrated
+        );
+        assert!(
+            back.last().unwrap().generation > *generation,
+            "{user} keeps learning after the return"
+        );
     }
 }
