@@ -1,6 +1,7 @@
 //! Validation errors that name the offending field and value.
 
 use crate::id::IdError;
+use crate::payload::RejectReason;
 use core::fmt;
 
 /// A payload field, possibly an element of an array field: `gaze[0]`, `user`, `users[3]`.
@@ -140,6 +141,25 @@ impl PayloadError {
             | PayloadError::InvalidUtf8 { field, .. }
             | PayloadError::UnexpectedId { field, .. } => Some(*field),
             PayloadError::Size { .. } => None,
+        }
+    }
+
+    /// The reason a receiver counts this refusal under: [`RejectReason::NonFinite`],
+    /// [`RejectReason::OutOfRange`], [`RejectReason::BadQuaternion`], [`RejectReason::BadId`]
+    /// (ids, and the text of a message) or [`RejectReason::Malformed`] (codes, reserved bits,
+    /// counts, sizes).
+    pub fn reason(&self) -> RejectReason {
+        match self {
+            PayloadError::NotFinite { .. } => RejectReason::NonFinite,
+            PayloadError::OutOfRange { .. } => RejectReason::OutOfRange,
+            PayloadError::QuaternionNorm { .. } => RejectReason::BadQuaternion,
+            PayloadError::Id { .. }
+            | PayloadError::UnexpectedId { .. }
+            | PayloadError::InvalidUtf8 { .. } => RejectReason::BadId,
+            PayloadError::UnknownCode { .. }
+            | PayloadError::Reserved { .. }
+            | PayloadError::TooLarge { .. }
+            | PayloadError::Size { .. } => RejectReason::Malformed,
         }
     }
 

@@ -31,10 +31,18 @@ pub enum IdError {
         /// Length of the longest valid UTF-8 prefix.
         valid_up_to: usize,
     },
+    /// The id contains a control character (e.g. a newline or an escape): refused so that an id
+    /// written into a log line or a terminal table cannot forge lines or move the cursor.
+    #[error("id has a control character at byte {at}")]
+    Control {
+        /// Byte index of the first control character.
+        at: usize,
+    },
 }
 
-/// An identifier (user, target or object id, e.g. `"p1"`, `"cup3"`): up to 32 bytes of UTF-8,
-/// stored NUL-padded in a fixed `[u8; 32]` so that payloads stay `Copy` and pointer-free.
+/// An identifier (user, target or object id, e.g. `"p1"`, `"cup3"`): up to 32 bytes of UTF-8
+/// without control characters, stored NUL-padded in a fixed `[u8; 32]` so that payloads stay
+/// `Copy` and pointer-free.
 ///
 /// An id of exactly 32 bytes has no terminating NUL. The all-NUL value [`Id::EMPTY`] stands for
 /// "no id" in fields where an id is optional (e.g. the VFOA target of an aversion); it cannot be
@@ -55,7 +63,8 @@ impl Id {
     /// The all-NUL id: "no id".
     pub const EMPTY: Id = Id { bytes: [0; ID_LEN] };
 
-    /// An id holding `s`; refuses an empty string, more than 32 bytes and any NUL byte.
+    /// An id holding `s`; refuses an empty string, more than 32 bytes, any NUL byte and any
+    /// other control character (what [`Id::check`] refuses on the receiving side).
     pub fn new(s: &str) -> Result<Id, IdError> {
         let b = s.as_bytes();
         if b.is_empty() {
@@ -67,6 +76,7 @@ impl Id {
         if let Some(at) = b.iter().position(|&c| c == 0) {
             return Err(IdError::InteriorNul { at });
         }
+        no_control(s)?;
         let mut bytes = [0; ID_LEN];
         bytes[..b.len()].copy_from_slice(b);
         Ok(Id { bytes })
@@ -93,16 +103,18 @@ impl Id {
         self.bytes[0] == 0
     }
 
-    /// The id as a string: the bytes before the first NUL, which must be UTF-8 and followed by
-    /// NULs only. The empty id gives `Ok("")`.
+    /// The id as a string: the bytes before the first NUL, which must be UTF-8 without control
+    /// characters and followed by NULs only. The empty id gives `Ok("")`.
     pub fn as_str(&self) -> Result<&str, IdError> {
         let len = self.len();
         if self.bytes[len..].iter().any(|&c| c != 0) {
             return Err(IdError::InteriorNul { at: len });
         }
-        core::str::from_utf8(&self.bytes[..len]).map_err(|e| IdError::InvalidUtf8 {
+        let s = core::str::from_utf8(&self.bytes[..len]).map_err(|e| IdError::InvalidUtf8 {
             valid_up_to: e.valid_up_to(),
-        })
+        })?;
+        no_control(s)?;
+        Ok(s)
     }
 
     /// Checks that the id is well formed and non-empty (what every required id field needs).
@@ -111,6 +123,14 @@ impl Id {
             "" => Err(IdError::Empty),
             s => Ok(s),
         }
+    }
+}
+
+/// Refuses a string with a control character (Unicode category Cc: C0, DEL, C1).
+fn no_control(s: &str) -> Result<(), IdError> {
+    match s.char_indices().find(|(_, c)| c.is_control()) {
+        Some((at, _)) => Err(IdError::Control { at }),
+        None => Ok(()),
     }
 }
 
@@ -137,11 +157,15 @@ impl fmt::Debug for Id {
 }
 
 impl fmt::Display for Id {
-    /// The string, or the escaped bytes when the id is malformed.
+    /// The string, or, when the id is malformed, its bytes ASCII-escaped up to the last non-NUL
+    /// byte (so that a log line shows `p1\n`, never a raw control character).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.as_str() {
             Ok(s) => f.write_str(s),
-            Err(_) => write!(f, "{}", self.bytes.escape_ascii()),
+            Err(_) => {
+                let end = self.bytes.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
+                write!(f, "{}", self.bytes[..end].escape_ascii())
+            }
         }
     }
 }

@@ -14,9 +14,9 @@
 //!   (explicit `reserved` fields; checked at compile time) and implements [`Payload`]
 //!   (`validate`, byte view, field table).
 //! - Enumerations travel as `u32` codes ([`TargetKind`], [`TargetOp`], [`Action`],
-//!   [`VfoaKind`], [`ModelCode`], [`ControlOp`], [`Status`]) so that any bit pattern a foreign
+//!   [`VfoaKind`], [`ModelCode`], [`ControlOp`], [`Status`], [`RejectReason`]) so that any bit pattern a foreign
 //!   process writes is a value; `validate` refuses unknown codes.
-//! - Ids are [`Id`]: 32 bytes of NUL-padded UTF-8.
+//! - Ids are [`Id`]: 32 bytes of NUL-padded UTF-8 without control characters.
 //! - Service names come from [`ServiceNames`] (`<prefix>/v1/<stream>`) and every process uses the
 //!   same QoS numbers from [`qos`].
 //!
@@ -146,7 +146,7 @@ pub use id::{Id, IdError, ID_LEN};
 pub use names::{qos, PrefixError, ServiceNames, DEFAULT_PREFIX, PROTOCOL_VERSION};
 pub use payload::{
     Action, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, FieldLayout, GazeFrame,
-    ModelCode, ModelParams, Payload, SpeechEvent, Status, StreamCode, TargetKind, TargetOp, TargetUpdate,
-    VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, GAZE_FLAG_BLINK, MESSAGE_LEN,
-    POSITION_BOUND, QUATERNION_NORM_TOLERANCE, USER_PAGE_LEN,
+    ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetKind, TargetOp,
+    TargetUpdate, VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, GAZE_FLAG_BLINK,
+    MESSAGE_LEN, POSITION_BOUND, QUATERNION_NORM_TOLERANCE, REJECT_SLOTS, USER_PAGE_LEN,
 };

@@ -240,8 +240,69 @@ codes! {
         ForceModel = 4,
         /// Set the refit policy of `user`, or of every user when `user` is empty.
         SetRefitPolicy = 5,
+        /// The service's input counters: samples received, and refused per [`RejectReason`]
+        /// (`ControlResponse::received` and `rejects`); `user` empty.
+        Stats = 7,
     }
 }
+
+codes! {
+    /// Why the service refused an inbound sample; the code is the index of the sample's count in
+    /// `ControlResponse::rejects`. A refused sample is counted under exactly one reason (the
+    /// first check it fails) and is never stored.
+    pub enum RejectReason {
+        /// A NaN or infinite number.
+        NonFinite = 0,
+        /// A finite number outside its range: an angle, a position, a negative time.
+        OutOfRange = 1,
+        /// A head rotation whose norm is not within 1 ± [`QUATERNION_NORM_TOLERANCE`].
+        BadQuaternion = 2,
+        /// A missing or malformed id: empty, not UTF-8, a control character, bytes after the
+        /// NUL padding.
+        BadId = 3,
+        /// An unknown enumeration code, undefined flag bits or non-zero padding.
+        Malformed = 4,
+        /// A time too far in the past: session time `t` behind the session's latest time, or
+        /// `source_timestamp_ns` behind the service's clock, by more than the service's bound.
+        TooOld = 5,
+        /// A time too far ahead of the session's latest time or of the service's clock.
+        TooFarFuture = 6,
+        /// A gaze frame that is not newer than its user's last accepted frame: the same
+        /// `sequence`, or a `t` that does not increase.
+        Duplicate = 7,
+        /// A frame of a new user while every slot of the service is taken.
+        OverCapacity = 8,
+        /// A frame beyond its user's rate limit (a flooding source).
+        Throttled = 9,
+    }
+}
+
+impl RejectReason {
+    /// The snake_case name used in logs and tables (`non_finite`, `too_old`, …).
+    pub const fn name(self) -> &'static str {
+        match self {
+            RejectReason::NonFinite => "non_finite",
+            RejectReason::OutOfRange => "out_of_range",
+            RejectReason::BadQuaternion => "bad_quaternion",
+            RejectReason::BadId => "bad_id",
+            RejectReason::Malformed => "malformed",
+            RejectReason::TooOld => "too_old",
+            RejectReason::TooFarFuture => "too_far_future",
+            RejectReason::Duplicate => "duplicate",
+            RejectReason::OverCapacity => "over_capacity",
+            RejectReason::Throttled => "throttled",
+        }
+    }
+
+    /// Index of this reason's count in `ControlResponse::rejects` (its code).
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Entries of [`ControlResponse::rejects`]: room for reasons a later version adds.
+pub const REJECT_SLOTS: usize = 16;
+const _: () = assert!(RejectReason::ALL.len() <= REJECT_SLOTS);
 
 codes! {
     /// `ControlResponse::status`.
@@ -397,12 +458,14 @@ payload! {
     pub struct GazeFrame {
         /// Session time in seconds (finite, ≥ 0).
         pub t: f64,
-        /// When the source published the frame: `CLOCK_MONOTONIC` in ns (latency measurement;
-        /// not validated).
+        /// When the source published the frame: `CLOCK_MONOTONIC` in ns (latency measurement),
+        /// 0 if not known. The service refuses a non-zero stamp too far behind or ahead of its
+        /// own clock (the same machine's: shared memory does not cross machines).
         pub source_timestamp_ns: u64,
-        /// Frame sequence number of the source (gaps reveal loss; not validated).
+        /// Frame sequence number of the source (gaps reveal loss), 0 if not numbered. The
+        /// service refuses a frame with the same non-zero sequence as its user's last one.
         pub sequence: u64,
-        /// User id (required).
+        /// User id (required; see [`Id`]).
         pub user: Id,
         /// Eye position in the world frame, metres (|x| ≤ 1000).
         pub eye: [f64; 3],
@@ -800,7 +863,7 @@ impl ControlRequest {
         let op = self.op()?;
         let user = Field::new("user");
         match op {
-            ControlOp::ListUsers => empty_id(user, &self.user)?,
+            ControlOp::ListUsers | ControlOp::Stats => empty_id(user, &self.user)?,
             ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel => {
                 required_id(user, &self.user)?
             }
@@ -830,7 +893,7 @@ impl ControlRequest {
 }
 
 payload! {
-    /// The service's answer to a [`ControlRequest`]. 936 bytes.
+    /// The service's answer to a [`ControlRequest`]. 1072 bytes.
     type_name = "gazecal::ControlResponseV1";
     pub struct ControlResponse {
         /// `ControlRequest::request_id`, echoed.
@@ -857,9 +920,15 @@ payload! {
         pub sample_counts: [u32; 16],
         /// `GetUser`: the user's current parameters (else zero).
         pub params: ModelParams,
+        /// `Stats`: inbound samples received on every input stream since the service started
+        /// (else zero).
+        pub received: u64,
+        /// `Stats`: inbound samples refused since the start, by [`RejectReason`]: entry `i`
+        /// counts code `i`; a reader ignores entries of codes it does not know (else zero).
+        pub rejects: [u64; 16],
     }
 }
-const _: () = assert!(size_of::<ControlResponse>() == 936);
+const _: () = assert!(size_of::<ControlResponse>() == 1072);
 
 impl ControlResponse {
     /// A response to `request` with `status` and nothing else.
@@ -875,6 +944,11 @@ impl ControlResponse {
     /// The status, if its code is known.
     pub fn status(&self) -> Result<Status, PayloadError> {
         code("status", self.status, Status::from_code)
+    }
+
+    /// `Stats`: the count of samples refused for `reason`.
+    pub fn rejected(&self, reason: RejectReason) -> u64 {
+        self.rejects[reason.index()]
     }
 
     /// Sets the message, cut at a character boundary to at most 128 bytes.

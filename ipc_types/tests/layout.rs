@@ -166,7 +166,7 @@ fn layout_doc_matches_code() {
             "ControlResponse" => check::<ControlResponse>(
                 t,
                 offsets!(ControlResponse: request_id, op, status, total, count, next_offset, message_len,
-                    message, users, models, sample_counts, params),
+                    message, users, models, sample_counts, params, received, rejects),
             ),
             other => panic!("unexpected section {other}"),
         }

@@ -62,6 +62,17 @@ fn id_refusals() {
     let mut raw = [0u8; 32];
     raw[1] = b'x';
     assert_eq!(Id::from_bytes(raw).as_str(), Err(IdError::InteriorNul { at: 0 }));
+
+    // Control characters: C0 (newline, escape), DEL and C1 (U+0085, two bytes in UTF-8).
+    assert_eq!(Id::new("a\nb"), Err(IdError::Control { at: 1 }));
+    assert_eq!(Id::new("\u{1b}[2J"), Err(IdError::Control { at: 0 }));
+    assert_eq!(Id::new("ab\u{7f}"), Err(IdError::Control { at: 2 }));
+    assert_eq!(Id::new("é\u{85}"), Err(IdError::Control { at: 2 }));
+    let mut raw = [0u8; 32];
+    raw[..4].copy_from_slice(b"p1\r\n");
+    assert_eq!(Id::from_bytes(raw).check(), Err(IdError::Control { at: 2 }));
+    // shown escaped, so a log line cannot be forged
+    assert_eq!(Id::from_bytes(raw).to_string(), "p1\\r\\n");
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -222,6 +233,95 @@ fn gaze_frame_refuses_each_bad_field() {
         "flags: reserved bits 0x6 must be zero"
     );
     refused(GazeFrame { reserved: 1, ..f }, "reserved");
+    let mut bad = [0u8; 32];
+    bad[..3].copy_from_slice(b"p\x1b1");
+    assert_eq!(
+        refused(
+            GazeFrame {
+                user: Id::from_bytes(bad),
+                ..f
+            },
+            "user"
+        ),
+        "user: id has a control character at byte 1"
+    );
+}
+
+#[test]
+fn each_refusal_has_its_reason() {
+    let f = frame();
+    let reason = |e: PayloadError| e.reason();
+    let of = |g: GazeFrame| reason(g.validate().unwrap_err());
+    assert_eq!(of(GazeFrame { t: f64::NAN, ..f }), RejectReason::NonFinite);
+    assert_eq!(
+        of(GazeFrame {
+            eye: [f64::INFINITY, 0.0, 0.0],
+            ..f
+        }),
+        RejectReason::NonFinite
+    );
+    // a NaN in a quaternion is non-finite before it is a bad norm
+    assert_eq!(
+        of(GazeFrame {
+            head_rot: [f64::NAN, 0.0, 0.0, 0.0],
+            ..f
+        }),
+        RejectReason::NonFinite
+    );
+    assert_eq!(of(GazeFrame { t: -1.0, ..f }), RejectReason::OutOfRange);
+    assert_eq!(
+        of(GazeFrame {
+            gaze: [7.0, 0.0],
+            ..f
+        }),
+        RejectReason::OutOfRange
+    );
+    assert_eq!(
+        of(GazeFrame {
+            head_rot: [2.0, 0.0, 0.0, 0.0],
+            ..f
+        }),
+        RejectReason::BadQuaternion
+    );
+    // just outside and just inside the stated tolerance
+    assert_eq!(
+        of(GazeFrame {
+            head_rot: [1.0 + 1.01 * QUATERNION_NORM_TOLERANCE, 0.0, 0.0, 0.0],
+            ..f
+        }),
+        RejectReason::BadQuaternion
+    );
+    GazeFrame {
+        head_rot: [0.0, 1.0 - 0.99 * QUATERNION_NORM_TOLERANCE, 0.0, 0.0],
+        ..f
+    }
+    .validate()
+    .unwrap();
+    assert_eq!(of(GazeFrame { user: Id::EMPTY, ..f }), RejectReason::BadId);
+    assert_eq!(of(GazeFrame { flags: 4, ..f }), RejectReason::Malformed);
+    assert_eq!(of(GazeFrame { reserved: 1, ..f }), RejectReason::Malformed);
+    let w = Watermark {
+        t: 1.0,
+        source_timestamp_ns: 0,
+        stream: 9,
+        reserved: 0,
+    };
+    assert_eq!(reason(w.validate().unwrap_err()), RejectReason::Malformed);
+    assert_eq!(
+        reason(GazeFrame::from_bytes(&[0u8; 3]).unwrap_err()),
+        RejectReason::Malformed
+    );
+
+    // codes are the indices of ControlResponse::rejects: 0, 1, 2, … with distinct names
+    for (i, r) in RejectReason::ALL.iter().enumerate() {
+        assert_eq!(r.code() as usize, i);
+        assert_eq!(r.index(), i);
+        assert_eq!(RejectReason::from_code(i as u32), Some(*r));
+    }
+    let names: std::collections::HashSet<_> = RejectReason::ALL.iter().map(|r| r.name()).collect();
+    assert_eq!(names.len(), RejectReason::ALL.len());
+    assert!(RejectReason::ALL.len() <= REJECT_SLOTS);
+    assert_eq!(RejectReason::Throttled.name(), "throttled");
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -473,8 +573,25 @@ fn control_request() {
     .validate()
     .unwrap();
 
+    ControlRequest::new(ControlOp::Stats).validate().unwrap();
+    assert_eq!(ControlOp::Stats.code(), 7);
     refused(ControlRequest { op: 0, ..get }, "op");
     refused(ControlRequest { op: 6, ..get }, "op");
+    refused(ControlRequest { op: 8, ..get }, "op");
+    refused(
+        ControlRequest {
+            user: id("p1"),
+            ..ControlRequest::new(ControlOp::Stats)
+        },
+        "user",
+    );
+    refused(
+        ControlRequest {
+            model: 1,
+            ..ControlRequest::new(ControlOp::Stats)
+        },
+        "model",
+    );
     refused(ControlRequest::new(ControlOp::GetUser), "user");
     refused(ControlRequest::new(ControlOp::ResetUser), "user");
     refused(ControlRequest::new(ControlOp::ForceModel), "user");
@@ -569,6 +686,15 @@ fn control_response() {
     p.params.user = id("p1");
     p.params.params[0] = f64::NAN;
     refused(p, "params.params[0]");
+
+    let stats = ControlRequest::new(ControlOp::Stats);
+    let mut s = ControlResponse::reply(&stats, Status::Ok);
+    s.received = 100;
+    s.rejects[RejectReason::Duplicate.index()] = 3;
+    s.rejects[REJECT_SLOTS - 1] = 5; // a reason of a later version: carried, not refused
+    s.validate().unwrap();
+    assert_eq!(s.rejected(RejectReason::Duplicate), 3);
+    assert_eq!(s.rejected(RejectReason::TooOld), 0);
 }
 
 // ----------------------------------------------------------------------------------------------

@@ -63,6 +63,9 @@ pub struct ServiceConfig {
     pub align_capacity: usize,
     /// Seconds a silent stream may hold the others back.
     pub align_max_lag_s: f64,
+    /// Bounds on inbound samples beyond their validation: times, rate limit
+    /// per user, samples read per port and round (see [`crate::guard`]).
+    pub input: crate::guard::InputConfig,
     /// How weak labels are produced.
     pub labels: LabelConfig,
     /// Online calibration: N_min, N_max, refit policy, model choice, fit.
@@ -81,6 +84,7 @@ impl Default for ServiceConfig {
             vfoa_threshold_deg: 10.0,
             align_capacity: 65_536,
             align_max_lag_s: 0.5,
+            input: crate::guard::InputConfig::default(),
             labels: LabelConfig::default(),
             online: OnlineConfig {
                 model: ModelChoice::Auto,
@@ -166,6 +170,9 @@ impl ServiceConfig {
         if self.align_capacity == 0 || self.align_max_lag_s.is_nan() || self.align_max_lag_s < 0.0 {
             return Err(invalid("align_capacity", "and align_max_lag_s must be positive"));
         }
+        if let Err((field, problem)) = self.input.check() {
+            return Err(invalid(field, problem));
+        }
         if self.online.robust.iterations == 0 {
             return Err(invalid("online.robust.iterations", "must be at least 1"));
         }
@@ -200,6 +207,25 @@ align_max_lag_s = 0.5
 [wake]
 policy = "hybrid"
 spin_us = 200
+
+# Inbound samples beyond their validation (refusals are counted per reason:
+# `gazecal watch`, control op stats). Session time t may lag the latest of
+# its stream by max_past_s and lead the latest of any stream by max_future_s
+# (plus the wall time since); a source_timestamp_ns (0 = unknown) may lag the
+# service's clock by max_age_s and lead it by max_ahead_s. Each user may send
+# rate_hz frames per second of session time (0 = no limit; 90 = 3x a 30 Hz
+# estimator) with bursts of `burst`. The IPC thread reads at most
+# drain_per_round samples from a port before turning to the others, and
+# warns about each reason at most every log_interval_s.
+[input]
+max_past_s = 30.0
+max_future_s = 30.0
+max_age_s = 10.0
+max_ahead_s = 1.0
+rate_hz = 90.0
+burst = 30.0
+drain_per_round = 256
+log_interval_s = 1.0
 
 # Weak labels (method.md §3).
 [labels]
@@ -272,5 +298,9 @@ mod tests {
         assert!(e.contains("capacty"), "{e}");
         let e = ServiceConfig::parse("[wake]\npolicy = \"hybrid\"\nspin_us = 50\n", "x").unwrap();
         assert_eq!(e.wake, WakePolicy::Hybrid { spin_us: 50 });
+        let e = ServiceConfig::parse("[input]\nburst = 0.0\n", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("input.burst"), "{e}");
     }
 }

@@ -4,22 +4,28 @@
 //! the calibration thread through a wait-free ring, installs the parameters
 //! that thread sends back, and answers control requests.
 //!
-//! Per frame it does a hash lookup in a table sized at start, a 2×2 affine
-//! correction, a VFOA over at most 64 targets and one zero-copy publish: no
-//! allocation, no lock, and never a wait for a refit (refits run on the
-//! calibration thread, whose results arrive through the other ring).
+//! Every inbound sample is validated and then put through the input guard
+//! ([`crate::guard`]: times, duplicates, rate limit); a refused one is
+//! counted under its reason and dropped, never forwarded. Per frame it does
+//! two hash lookups in a table sized at start, a 2×2 affine correction, a
+//! VFOA over at most 64 targets and one zero-copy publish: no allocation, no
+//! lock, and never a wait for a refit (refits run on the calibration thread,
+//! whose results arrive through the other ring). It reads at most
+//! `input.drain_per_round` samples from a port before turning to the next,
+//! so a flooded port cannot hold up the others.
 
 use crate::calib::{corrected_frame, to_angles};
 use crate::config::{ServiceConfig, Serving, WakePolicy};
+use crate::guard::{check_source_clock, InputConfig, Rejects, SessionClock, Stream, UserGate};
 use crate::messages::{Inbound, Outbound};
 use crate::registry::{Lookup, Registry};
 use crate::scene::HotScene;
 use anyhow::Context;
 use gazecal_ipc_types::monotonic_ns;
 use gazecal_ipc_types::{
-    qos, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, ModelCode,
-    ModelParams, ServiceNames, SpeechEvent, Status, TargetUpdate, VfoaKind, Watermark, CORRECTED_FLAG_BLINK,
-    CORRECTED_FLAG_CALIBRATED,
+    qos, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id, ModelCode,
+    ModelParams, Payload, RejectReason, ServiceNames, SpeechEvent, Status, StreamCode, TargetUpdate,
+    VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -32,19 +38,33 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
 
-/// Counts of what the IPC thread refused, per reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What the IPC thread received, refused (per reason), lost and published.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HotStats {
-    /// Frames received.
+    /// Inbound samples received on every input port (control requests
+    /// included).
+    pub received: u64,
+    /// Gaze frames received.
     pub frames: u64,
-    /// Inbound samples that failed validation.
-    pub invalid: u64,
-    /// Frames of new users refused at capacity.
-    pub over_capacity: u64,
+    /// Inbound samples refused, per reason.
+    pub rejects: Rejects,
     /// Messages the calibration thread's ring had no room for.
     pub ring_full: u64,
     /// Corrected frames published.
     pub published: u64,
+}
+
+impl HotStats {
+    /// Nothing yet; refusal warnings at most every `log_interval_s` per reason.
+    pub fn new(log_interval_s: f64) -> Self {
+        HotStats {
+            received: 0,
+            frames: 0,
+            rejects: Rejects::new(log_interval_s),
+            ring_full: 0,
+            published: 0,
+        }
+    }
 }
 
 /// Watermarks read per loop round (the rest wait for the next round).
@@ -165,12 +185,14 @@ impl Ports {
     }
 }
 
-/// What the IPC thread keeps per slot: the parameters in use and the
-/// generation of the user holding the slot.
+/// What the IPC thread keeps per slot: the parameters in use, the
+/// generation of the user holding the slot, and the guard's state of that
+/// user (last frame, rate limiter).
 #[derive(Debug, Clone, Copy)]
 struct SlotState {
     generation: u32,
     params: Option<ModelParams>,
+    gate: UserGate,
 }
 
 /// Runs the IPC thread until `stop` is set.
@@ -195,74 +217,135 @@ pub fn run(
     let mut slots = vec![
         SlotState {
             generation: 0,
-            params: None
+            params: None,
+            gate: UserGate::default(),
         };
         config.capacity
     ];
     let mut scene = HotScene::default();
-    let mut stats = HotStats::default();
+    let input = config.input;
+    let mut stats = HotStats::new(input.log_interval_s);
+    let mut clock = SessionClock::default();
+    let limit = input.drain_per_round;
     let threshold = config.vfoa_threshold_deg.to_radians();
     let started = Instant::now();
     let mut last_work = Instant::now();
     let mut last_housekeeping = Instant::now();
+    // Watermarks read but not forwarded yet (see below); kept across rounds.
+    let mut marks = [Watermark::ZEROED; MARKS_PER_ROUND];
+    let mut n_marks = 0;
     tracing::info!(prefix = config.prefix, capacity = config.capacity, "serving");
 
     while !stop.load(Ordering::Relaxed) {
         let mut work = 0usize;
+        // A port whose drain stopped at the limit with samples left.
+        let mut cut = false;
         let now = started.elapsed().as_secs_f64();
+        let now_ns = monotonic_ns();
 
         // Watermarks are read before the streams they cover and forwarded
-        // after them: a publisher sends its samples before the watermark
-        // covering them, so every sample a watermark covers is visible once
-        // the watermark is.
-        let mut marks = [<Watermark as gazecal_ipc_types::Payload>::ZEROED; MARKS_PER_ROUND];
-        let mut n_marks = 0;
-        while n_marks < MARKS_PER_ROUND {
-            let Some(sample) = ports.clock.receive().context("clock")? else {
-                break;
-            };
-            let mark = *sample;
-            drop(sample);
-            work += 1;
-            if mark.validate().is_err() {
-                stats.invalid += 1;
-                continue;
+        // once those streams were drained empty: a publisher sends its
+        // samples before the watermark covering them, so every sample a
+        // watermark covers is visible once the watermark is, and has been
+        // forwarded once every port was found empty after it. While marks
+        // wait for that (a drain was cut at its limit), no new ones are read.
+        if n_marks == 0 {
+            while n_marks < MARKS_PER_ROUND {
+                let Some(sample) = ports.clock.receive().context("clock")? else {
+                    break;
+                };
+                let mark = *sample;
+                drop(sample);
+                work += 1;
+                stats.received += 1;
+                let checked = mark.validate().and_then(|()| mark.stream());
+                let code = match checked {
+                    Ok(code) => code,
+                    Err(e) => {
+                        stats.rejects.invalid(&e, Stream::Clock, None, now_ns);
+                        continue;
+                    }
+                };
+                let guarded = check_source_clock(mark.source_timestamp_ns, now_ns, &input)
+                    .and_then(|()| clock.check(code, mark.t, now_ns, &input));
+                if let Err(r) = guarded {
+                    stats.rejects.refuse(r.reason, Stream::Clock, None, &r, now_ns);
+                    continue;
+                }
+                clock.advance(code, mark.t, now_ns);
+                marks[n_marks] = mark;
+                n_marks += 1;
             }
-            marks[n_marks] = mark;
-            n_marks += 1;
         }
 
         // Context first, so that a frame sees the targets published before it.
-        work += drain(&ports.targets, "targets", &mut stats, |update, stats| {
+        let mut guard = Guard {
+            input: &input,
+            clock: &mut clock,
+            stats: &mut stats,
+            now_ns,
+        };
+        let (n, more) = drain(&ports.targets, limit, &mut guard, |update, stats| {
             scene.apply(&update);
             forward(to_calib, Inbound::Target(update), stats);
         })?;
-        work += drain(&ports.speech, "speech", &mut stats, |event, stats| {
+        (work, cut) = (work + n, cut | more);
+        let (n, more) = drain(&ports.speech, limit, &mut guard, |event, stats| {
             forward(to_calib, Inbound::Speech(event), stats)
         })?;
-        work += drain(&ports.actions, "actions", &mut stats, |event, stats| {
+        (work, cut) = (work + n, cut | more);
+        let (n, more) = drain(&ports.actions, limit, &mut guard, |event, stats| {
             forward(to_calib, Inbound::Action(event), stats)
         })?;
+        (work, cut) = (work + n, cut | more);
 
-        while let Some(sample) = ports.gaze.receive().context("gaze")? {
+        let mut frames_read = 0;
+        while frames_read < limit {
+            let Some(sample) = ports.gaze.receive().context("gaze")? else {
+                break;
+            };
             let frame = *sample;
             drop(sample);
-            work += 1;
+            frames_read += 1;
             let receive_ns = monotonic_ns();
+            stats.received += 1;
             stats.frames += 1;
             if let Err(e) = frame.validate() {
-                stats.invalid += 1;
-                if stats.invalid.is_power_of_two() {
-                    tracing::warn!(invalid = stats.invalid, "refused a gaze frame: {e}");
-                }
+                stats
+                    .rejects
+                    .invalid(&e, Stream::Gaze, Some(&frame.user), receive_ns);
                 continue;
             }
-            let slot = match registry.lookup(frame.user.as_bytes(), now) {
+            let guarded = check_source_clock(frame.source_timestamp_ns, receive_ns, &input)
+                .and_then(|()| clock.check(StreamCode::Gaze, frame.t, receive_ns, &input));
+            if let Err(r) = guarded {
+                stats
+                    .rejects
+                    .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
+                continue;
+            }
+            let key = frame.user.as_bytes();
+            // A known user's frame must pass their gate before it counts as
+            // a sign of life (so a user whose frames are all refused still
+            // expires and comes back with a fresh gate).
+            if let Some(slot) = registry.get(key) {
+                if let Err(r) = slots[slot.index as usize]
+                    .gate
+                    .check(frame.t, frame.sequence, &input)
+                {
+                    stats
+                        .rejects
+                        .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
+                    continue;
+                }
+            }
+            let slot = match registry.lookup(key, now) {
                 Lookup::Known(slot) => slot,
                 Lookup::Joined(slot) => {
                     slots[slot.index as usize] = SlotState {
                         generation: slot.generation,
                         params: None,
+                        gate: UserGate::default(),
                     };
                     tracing::info!(user = %frame.user, slot = slot.index, "user joined");
                     forward(
@@ -276,15 +359,21 @@ pub fn run(
                     slot
                 }
                 Lookup::Refused => {
-                    stats.over_capacity += 1;
-                    if stats.over_capacity.is_power_of_two() {
-                        tracing::warn!(user = %frame.user, "capacity reached: frame refused");
-                    }
+                    let detail = "every slot is taken";
+                    stats.rejects.refuse(
+                        RejectReason::OverCapacity,
+                        Stream::Gaze,
+                        Some(&frame.user),
+                        &detail,
+                        receive_ns,
+                    );
                     continue;
                 }
             };
+            let state = &mut slots[slot.index as usize];
+            state.gate.admit(frame.t, frame.sequence, &input);
+            clock.advance(StreamCode::Gaze, frame.t, receive_ns);
             if config.serving == Serving::Immediate {
-                let state = &slots[slot.index as usize];
                 let corrected = state.params.map(|p| p.apply(frame.gaze, frame.head));
                 let gaze = to_angles(corrected.unwrap_or(frame.gaze));
                 let mut out = corrected_frame(&frame, gaze, receive_ns);
@@ -316,9 +405,14 @@ pub fn run(
                 &mut stats,
             );
         }
+        work += frames_read;
+        cut |= frames_read == limit;
 
-        for mark in &marks[..n_marks] {
-            forward(to_calib, Inbound::Watermark(*mark), &mut stats);
+        if !cut {
+            for mark in &marks[..n_marks] {
+                forward(to_calib, Inbound::Watermark(*mark), &mut stats);
+            }
+            n_marks = 0;
         }
 
         while let Ok(message) = from_calib.pop() {
@@ -336,12 +430,18 @@ pub fn run(
             }
         }
 
-        while let Some(active) = ports.control.receive().context("control")? {
-            work += 1;
+        let mut requests = 0;
+        while requests < limit {
+            let Some(active) = ports.control.receive().context("control")? else {
+                break;
+            };
+            requests += 1;
+            stats.received += 1;
             let request = *active;
             let response = answer(&request, &registry, &slots, to_calib, &mut stats);
             active.send_copy(response).context("control response")?;
         }
+        work += requests;
 
         if work > 0 {
             calib_thread.unpark();
@@ -349,12 +449,18 @@ pub fn run(
         }
         if last_housekeeping.elapsed() >= Duration::from_millis(100) {
             last_housekeeping = Instant::now();
+            let mut expired = false;
             registry.expire(now, |slot, key| {
-                let user = gazecal_ipc_types::Id::from_bytes(key);
+                let user = Id::from_bytes(key);
                 tracing::info!(user = %user, "user expired");
                 slots[slot.index as usize].params = None;
                 forward(to_calib, Inbound::Left { slot, user }, &mut stats);
+                expired = true;
             });
+            if expired && registry.is_empty() {
+                // Everyone left: the next session may start at any time.
+                clock.reset();
+            }
             // Late subscribers receive the parameter history on this call,
             // and new consumers of corrected gaze get connected.
             ports.params.update_connections().context("params connections")?;
@@ -394,42 +500,84 @@ pub fn run(
     Ok(stats)
 }
 
-/// A payload that can say whether it is valid.
-trait Validate: Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend {
-    fn is_valid(&self) -> bool;
+/// What a context sample is checked with during one round.
+struct Guard<'a> {
+    input: &'a InputConfig,
+    clock: &'a mut SessionClock,
+    stats: &'a mut HotStats,
+    now_ns: u64,
 }
 
-macro_rules! validate_impl {
-    ($($t:ty),*) => {$(
-        impl Validate for $t {
-            fn is_valid(&self) -> bool {
-                self.validate().is_ok()
+/// A context payload: validation, and what the guard needs of it.
+trait ContextSample: Payload {
+    /// The port, for warnings.
+    const STREAM: Stream;
+    /// The data stream, for the session clock.
+    const CODE: StreamCode;
+    /// Session time.
+    fn t(&self) -> f64;
+    /// The id a warning names.
+    fn id(&self) -> &Id;
+}
+
+macro_rules! context_impl {
+    ($($t:ty: $stream:ident, $id:ident;)*) => {$(
+        impl ContextSample for $t {
+            const STREAM: Stream = Stream::$stream;
+            const CODE: StreamCode = StreamCode::$stream;
+            fn t(&self) -> f64 {
+                self.t
+            }
+            fn id(&self) -> &Id {
+                &self.$id
             }
         }
     )*};
 }
-validate_impl!(TargetUpdate, SpeechEvent, ActionEvent);
+context_impl! {
+    TargetUpdate: Targets, id;
+    SpeechEvent: Speech, id;
+    ActionEvent: Actions, user;
+}
 
-/// Receives everything waiting on `subscriber`, counts the invalid samples
-/// and hands each valid one to `handle`; returns how many were received.
-fn drain<T: Validate>(
+/// Receives up to `limit` samples from `subscriber`, counts the refused ones
+/// (invalid, or out of the session's time bounds) and hands each accepted
+/// one to `handle`; returns how many were received and whether the limit
+/// stopped the drain (samples may be left).
+fn drain<T: ContextSample>(
     subscriber: &Sub<T>,
-    what: &'static str,
-    stats: &mut HotStats,
+    limit: usize,
+    guard: &mut Guard<'_>,
     mut handle: impl FnMut(T, &mut HotStats),
-) -> anyhow::Result<usize> {
+) -> anyhow::Result<(usize, bool)> {
     let mut received = 0;
-    while let Some(sample) = subscriber.receive().context(what)? {
+    while received < limit {
+        let Some(sample) = subscriber.receive().context(T::STREAM.name())? else {
+            return Ok((received, false));
+        };
         let payload = *sample;
         drop(sample);
         received += 1;
-        if payload.is_valid() {
-            handle(payload, stats);
-        } else {
-            stats.invalid += 1;
+        guard.stats.received += 1;
+        let now_ns = guard.now_ns;
+        if let Err(e) = payload.validate() {
+            guard
+                .stats
+                .rejects
+                .invalid(&e, T::STREAM, Some(payload.id()), now_ns);
+            continue;
         }
+        if let Err(r) = guard.clock.check(T::CODE, payload.t(), now_ns, guard.input) {
+            guard
+                .stats
+                .rejects
+                .refuse(r.reason, T::STREAM, Some(payload.id()), &r, now_ns);
+            continue;
+        }
+        guard.clock.advance(T::CODE, payload.t(), now_ns);
+        handle(payload, guard.stats);
     }
-    Ok(received)
+    Ok((received, true))
 }
 
 fn forward(to_calib: &mut rtrb::Producer<Inbound>, message: Inbound, stats: &mut HotStats) {
@@ -454,6 +602,7 @@ fn answer(
     stats: &mut HotStats,
 ) -> ControlResponse {
     if let Err(e) = request.validate() {
+        stats.rejects.invalid(&e, Stream::Control, None, monotonic_ns());
         let mut r = ControlResponse::reply(request, Status::InvalidRequest);
         r.set_message(&e.to_string());
         return r;
@@ -475,16 +624,19 @@ fn answer(
                 let model = p
                     .and_then(|p| ModelCode::from_code(p.model))
                     .unwrap_or(ModelCode::None);
-                if !r.push_user(
-                    gazecal_ipc_types::Id::from_bytes(**key),
-                    model,
-                    p.map_or(0, |p| p.sample_count),
-                ) {
+                if !r.push_user(Id::from_bytes(**key), model, p.map_or(0, |p| p.sample_count)) {
                     break;
                 }
                 next += 1;
             }
             r.next_offset = if next < users.len() { next as u32 } else { 0 };
+            r
+        }
+        ControlOp::Stats => {
+            let mut r = ControlResponse::reply(request, Status::Ok);
+            r.total = registry.len() as u32;
+            r.received = stats.received;
+            r.rejects = *stats.rejects.counts();
             r
         }
         ControlOp::GetUser => match registry.get(request.user.as_bytes()) {

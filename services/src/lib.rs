@@ -25,6 +25,7 @@ pub mod align;
 pub mod calib;
 pub mod config;
 pub mod convert;
+pub mod guard;
 pub mod hot;
 pub mod messages;
 pub mod registry;
