@@ -13,6 +13,8 @@
 //! - **Consumers** ([`consumer`]): [`consumer::CorrectedStream`] reads the service's corrected
 //!   gaze, [`consumer::LocalCorrector`] corrects raw gaze itself from the published parameters;
 //!   both with a choice of [`consumer::Wake`] policy.
+//! - **Control** ([`control::ControlClient`]): requests to the service's control API (users,
+//!   models, refit policy, input counters), waited for or polled.
 //!
 //! Conventions shared with the calibration service: service names from
 //! [`ServiceNames`](gazecal_ipc_types::ServiceNames), QoS from [`gazecal_ipc_types::qos`], every
@@ -22,6 +24,7 @@
 
 pub mod clock;
 pub mod consumer;
+pub mod control;
 pub mod convert;
 pub mod outlet;
 pub mod publisher;

@@ -1,0 +1,124 @@
+//! A client of the service's control API (`<prefix>/v1/control`, [`ControlRequest`] →
+//! [`ControlResponse`]): ask and wait, or send and poll (for a display loop that must not
+//! stall), e.g. for the input counters of [`ControlOp::Stats`].
+
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use gazecal_ipc_types::{qos, ControlOp, ControlRequest, ControlResponse, ServiceNames};
+use iceoryx2::pending_response::PendingResponse;
+use iceoryx2::port::client::Client;
+use iceoryx2::prelude::*;
+
+use crate::transport::{self, IpcNode};
+
+type Pending = PendingResponse<ipc::Service, ControlRequest, (), ControlResponse, ()>;
+
+/// A control client of one deployment (see the module doc). At most one request is in flight.
+pub struct ControlClient {
+    // Ports must not outlive the node: declared first, dropped first.
+    pending: Option<Pending>,
+    client: Client<ipc::Service, ControlRequest, (), ControlResponse, ()>,
+    next_id: u64,
+    _node: IpcNode,
+}
+
+impl core::fmt::Debug for ControlClient {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ControlClient")
+            .field("pending", &self.pending.is_some())
+            .field("next_id", &self.next_id)
+            .finish()
+    }
+}
+
+impl ControlClient {
+    /// Opens (or creates) the control service of `prefix` with the shared QoS.
+    pub fn open(prefix: &str) -> Result<ControlClient> {
+        let names = ServiceNames::new(prefix).with_context(|| format!("prefix {prefix:?}"))?;
+        let node = transport::node(&format!("gazecal-control-{}", std::process::id()))?;
+        let name: ServiceName = names
+            .control()
+            .try_into()
+            .with_context(|| format!("invalid service name {}", names.control()))?;
+        let service = qos::CONTROL
+            .apply(
+                node.service_builder(&name)
+                    .request_response::<ControlRequest, ControlResponse>(),
+            )
+            .open_or_create()
+            .with_context(|| format!("cannot open the control service {}", names.control()))?;
+        let client = service
+            .client_builder()
+            .create()
+            .context("cannot create the control client")?;
+        Ok(ControlClient {
+            pending: None,
+            client,
+            next_id: 1,
+            _node: node,
+        })
+    }
+
+    /// Sends `request` (with a fresh `request_id`), replacing any request still unanswered.
+    pub fn send(&mut self, mut request: ControlRequest) -> Result<()> {
+        request.request_id = self.next_id;
+        self.next_id += 1;
+        self.pending = None;
+        let pending = self
+            .client
+            .send_copy(request)
+            .context("cannot send the control request")?;
+        self.pending = Some(pending);
+        Ok(())
+    }
+
+    /// The answer to the request in flight, if it has arrived (validated, and checked to answer
+    /// that request); `None` while waiting or when nothing is in flight.
+    pub fn poll(&mut self) -> Result<Option<ControlResponse>> {
+        let Some(pending) = &self.pending else {
+            return Ok(None);
+        };
+        let Some(sample) = pending.receive().context("cannot receive the control response")? else {
+            return Ok(None);
+        };
+        let response = *sample;
+        drop(sample);
+        self.pending = None;
+        response.validate().context("invalid control response")?;
+        if response.request_id + 1 != self.next_id {
+            bail!(
+                "control response {} answers another request than {}",
+                response.request_id,
+                self.next_id - 1
+            );
+        }
+        Ok(Some(response))
+    }
+
+    /// True while a request waits for its answer.
+    pub fn is_waiting(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    /// Sends `request` and waits up to `timeout` for its answer.
+    pub fn ask(&mut self, request: ControlRequest, timeout: Duration) -> Result<ControlResponse> {
+        self.send(request)?;
+        let started = Instant::now();
+        loop {
+            if let Some(response) = self.poll()? {
+                return Ok(response);
+            }
+            if started.elapsed() > timeout {
+                self.pending = None;
+                bail!("no control response within {timeout:?} (is the service running?)");
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// The service's input counters ([`ControlOp::Stats`]): `received`, `rejects` per reason.
+    pub fn stats(&mut self, timeout: Duration) -> Result<ControlResponse> {
+        self.ask(ControlRequest::new(ControlOp::Stats), timeout)
+    }
+}
