@@ -207,3 +207,96 @@ fn replay_into_serve_delivers_every_frame() {
     );
     assert!(service.interrupt_and_wait().success(), "serve exits 0 on SIGINT");
 }
+
+#[test]
+fn watch_shows_the_services_refusals_by_reason() {
+    use gazecal_clients::transport;
+    use gazecal_ipc_types::{qos, GazeFrame, Id, ServiceNames};
+    use iceoryx2::port::update_connections::UpdateConnections;
+    use iceoryx2::prelude::PortFactory;
+
+    let prefix = unique_prefix("watch");
+    let names = ServiceNames::new(&prefix).unwrap();
+    let mut service = Guard(
+        Command::new(BIN)
+            .args(["--log", "error", "serve", "--prefix", &prefix])
+            .spawn()
+            .unwrap(),
+    );
+    let node = transport::node("cli-watch-test").unwrap();
+    let gaze = transport::pub_sub::<GazeFrame>(&node, names.gaze(), &qos::GAZE).unwrap();
+    let started = Instant::now();
+    while gaze.dynamic_config().number_of_subscribers() < 1 || !event_exists(names.params()) {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "service did not come up"
+        );
+        assert!(service.0.try_wait().unwrap().is_none(), "service exited");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let publisher = gaze.publisher_builder().create().unwrap();
+    publisher.update_connections().unwrap();
+    let notifier = transport::event(&node, names.gaze())
+        .unwrap()
+        .notifier_builder()
+        .create()
+        .unwrap();
+    let mut watch = Guard(
+        Command::new(BIN)
+            .args(["--log", "error", "watch", "--prefix", &prefix])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+
+    let good = |k: u64| GazeFrame {
+        t: k as f64 / 30.0,
+        source_timestamp_ns: 0,
+        sequence: k + 1,
+        user: Id::new("w1").unwrap(),
+        eye: [0.0, 1.2, 0.0],
+        head_rot: [1.0, 0.0, 0.0, 0.0],
+        gaze: [0.1, -0.05],
+        head: [0.0, 0.0],
+        flags: 0,
+        reserved: 0,
+    };
+    let mut bad_id = [0u8; 32];
+    bad_id[..3].copy_from_slice(b"w\n2");
+    for frame in [
+        good(0),
+        good(1),
+        good(1), // a duplicate
+        GazeFrame {
+            gaze: [f64::NAN, 0.0],
+            ..good(2)
+        },
+        GazeFrame {
+            eye: [f64::INFINITY, 0.0, 0.0],
+            ..good(2)
+        },
+        GazeFrame {
+            user: Id::from_bytes(bad_id),
+            ..good(2)
+        },
+        good(2),
+    ] {
+        publisher.send_copy(frame).unwrap();
+        notifier.notify().unwrap();
+    }
+    // watch asks for the counters every second
+    std::thread::sleep(Duration::from_millis(2500));
+    assert!(watch.interrupt_and_wait().success(), "watch exits 0 on SIGINT");
+    let mut out = String::new();
+    use std::io::Read;
+    watch.0.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    let last = out
+        .lines()
+        .rfind(|l| l.starts_with("input: "))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        last.ends_with(" samples received, 4 refused: non_finite 2, bad_id 1, duplicate 1"),
+        "{last}"
+    );
+    assert!(service.interrupt_and_wait().success(), "serve exits 0 on SIGINT");
+}

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import time
+import unicodedata
 from dataclasses import dataclass
 from typing import Iterator, Optional
 
@@ -57,13 +58,15 @@ FRAME_FLAG_BLINK = 1 << 0
 
 
 class Id:
-    """Helpers for gazecal ids: up to 32 bytes of UTF-8, NUL-padded (``ctypes.c_char * 32``)."""
+    """Helpers for gazecal ids: up to 32 bytes of UTF-8 without control characters, NUL-padded
+    (``ctypes.c_char * 32``)."""
 
     ctype = ctypes.c_char * ID_LEN
 
     @staticmethod
     def encode(s: str) -> bytes:
-        """The bytes of id ``s``; refuses an empty id, more than 32 bytes and NUL bytes."""
+        """The bytes of id ``s``; refuses an empty id, more than 32 bytes, NUL bytes and any
+        other control character (Unicode category Cc), as the service does."""
         b = s.encode("utf-8")
         if not b:
             raise ValueError("id is empty")
@@ -71,6 +74,8 @@ class Id:
             raise ValueError(f"id {s!r} is {len(b)} bytes; at most {ID_LEN} fit")
         if b"\0" in b:
             raise ValueError(f"id {s!r} contains a NUL byte")
+        if any(unicodedata.category(c) == "Cc" for c in s):
+            raise ValueError(f"id {s!r} contains a control character")
         return b
 
     @staticmethod

@@ -43,6 +43,15 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=20.0)
     args = ap.parse_args()
 
+    # Ids the service refuses are refused here before anything is sent.
+    for bad in ("", "x" * 33, "a\0b", "p\n1", "\x1b[2J", "\u0085"):
+        try:
+            gc.Id.encode(bad)
+        except ValueError:
+            continue
+        print(f"FAIL: id {bad!r} was accepted", file=sys.stderr)
+        return 1
+
     node = gc.create_node("gazecal-python-test")
     publisher = gc.GazePublisher(node, args.prefix)
     subscriber = gc.CorrectedSubscriber(node, args.prefix)
