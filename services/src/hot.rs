@@ -7,7 +7,7 @@
 //! Every inbound sample is validated and then put through the input guard
 //! ([`crate::guard`]: times, duplicates, rate limit); a refused one is
 //! counted under its reason and dropped, never forwarded. Per frame it does
-//! two hash lookups in a table sized at start, a 2×2 affine correction, a
+//! a hash lookup in a table sized at start, a 2×2 affine correction, a
 //! VFOA over at most 64 targets and one zero-copy publish: no allocation, no
 //! lock, and never a wait for a refit (refits run on the calibration thread,
 //! whose results arrive through the other ring). It reads at most
@@ -324,23 +324,17 @@ pub fn run(
                     .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
                 continue;
             }
-            let key = frame.user.as_bytes();
-            // A known user's frame must pass their gate before it counts as
-            // a sign of life (so a user whose frames are all refused still
-            // expires and comes back with a fresh gate).
-            if let Some(slot) = registry.get(key) {
-                if let Err(r) = slots[slot.index as usize]
-                    .gate
-                    .check(frame.t, frame.sequence, &input)
-                {
-                    stats
-                        .rejects
-                        .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
-                    continue;
+            let slot = match registry.lookup(frame.user.as_bytes(), now) {
+                Lookup::Known(slot) => {
+                    let gate = &slots[slot.index as usize].gate;
+                    if let Err(r) = gate.check(frame.t, frame.sequence, &input) {
+                        stats
+                            .rejects
+                            .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
+                        continue;
+                    }
+                    slot
                 }
-            }
-            let slot = match registry.lookup(key, now) {
-                Lookup::Known(slot) => slot,
                 Lookup::Joined(slot) => {
                     slots[slot.index as usize] = SlotState {
                         generation: slot.generation,
