@@ -142,7 +142,7 @@ fn delete(path: &std::path::Path, prefix: &str, id: &str) -> Result<()> {
     let stored = |path: &std::path::Path| -> Result<bool> {
         Ok(path.exists() && Store::open_read_only(path)?.load(id)?.is_some())
     };
-    if let Some(client) = ControlClient::connect(prefix)? {
+    if let Some(mut client) = ControlClient::connect(prefix)? {
         let was_stored = stored(path)?;
         let request = ControlRequest {
             user,

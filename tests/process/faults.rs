@@ -625,7 +625,7 @@ fn a_returning_user_resumes_from_the_stored_model() {
     replay(&first);
     // Everyone leaves: after the idle timeout they are expired, written and freed.
     std::thread::sleep(Duration::from_millis(2500));
-    let control = gazecal_clients::control::ControlClient::connect(&prefix)
+    let mut control = gazecal_clients::control::ControlClient::connect(&prefix)
         .unwrap()
         .unwrap();
     let served = control
