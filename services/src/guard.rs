@@ -607,6 +607,58 @@ mod tests {
         assert_eq!(r.count(RejectReason::BadId), 2, "{e}");
     }
 
+    proptest::proptest! {
+        /// Any bytes a foreign process can write: validation and the guard
+        /// never panic, and whatever they accept is finite and in bounds.
+        #[test]
+        fn any_frame_bytes_are_refused_or_admitted_without_panic(
+            bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 152),
+            now in proptest::prelude::any::<u64>(),
+            latest in proptest::prelude::any::<f64>(),
+        ) {
+            use gazecal_ipc_types::{GazeFrame, Payload};
+            let c = config();
+            let frame = GazeFrame::from_bytes(&bytes).unwrap();
+            let mut clock = SessionClock::default();
+            clock.advance(StreamCode::Gaze, latest, now / 2);
+            let mut gate = UserGate::default();
+            let admitted = frame.validate().is_ok()
+                && check_source_clock(frame.source_timestamp_ns, now, &c).is_ok()
+                && clock.check(StreamCode::Gaze, frame.t, now, &c).is_ok()
+                && gate.check(frame.t, frame.sequence, &c).is_ok();
+            if admitted {
+                proptest::prop_assert!(frame.t.is_finite() && frame.t >= 0.0);
+                gate.admit(frame.t, frame.sequence, &c);
+                clock.advance(StreamCode::Gaze, frame.t, now);
+                // the same frame again is always a duplicate
+                proptest::prop_assert_eq!(
+                    gate.check(frame.t, frame.sequence, &c).map_err(|r| r.reason),
+                    Err(RejectReason::Duplicate)
+                );
+            }
+        }
+
+        /// Whatever the times, a user's accepted frames have strictly
+        /// increasing `t`, and never more than burst + rate × span of them.
+        #[test]
+        fn the_gate_admits_increasing_times_within_the_rate(
+            times in proptest::collection::vec(0.0f64..100.0, 1..400),
+        ) {
+            let c = config();
+            let mut gate = UserGate::default();
+            let mut admitted: Vec<f64> = Vec::new();
+            for (k, &t) in times.iter().enumerate() {
+                if gate.check(t, k as u64 + 1, &c).is_ok() {
+                    gate.admit(t, k as u64 + 1, &c);
+                    admitted.push(t);
+                }
+            }
+            proptest::prop_assert!(admitted.windows(2).all(|w| w[0] < w[1]));
+            let span = admitted.last().unwrap() - admitted[0];
+            proptest::prop_assert!(admitted.len() as f64 <= c.burst + c.rate_hz * span + 1e-9);
+        }
+    }
+
     #[test]
     fn config_check_names_the_field() {
         assert_eq!(config().check(), Ok(()));
