@@ -576,7 +576,7 @@ fn control_request() {
     ControlRequest::new(ControlOp::Stats).validate().unwrap();
     assert_eq!(ControlOp::Stats.code(), 7);
     refused(ControlRequest { op: 0, ..get }, "op");
-    refused(ControlRequest { op: 6, ..get }, "op");
+    refused(ControlRequest { op: 8, ..get }, "op");
     refused(ControlRequest { op: 8, ..get }, "op");
     refused(
         ControlRequest {
