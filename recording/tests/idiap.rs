@@ -463,3 +463,50 @@ fn malformed_lines_name_file_line_and_field() {
 
     assert!(IdiapReader::new("".as_bytes(), "x", 0.0).is_err());
 }
+
+/// Found by the `idiap_txt` fuzz target: at a tiny (but positive, hence
+/// accepted) frame rate, `frameIndex / fps` overflowed to an infinite `t`
+/// and the converter emitted records that no recording may hold. Such a
+/// line is now refused, naming the frame index.
+#[test]
+fn a_frame_time_that_overflows_is_refused() {
+    let targets = [("cup", CUP, "0")];
+    let frame = |index| {
+        line(
+            "s",
+            index,
+            "0,0,0",
+            "0,0,1",
+            "nan,nan,nan",
+            "0,0,0",
+            "0",
+            "none:none",
+            "cup",
+            &targets,
+        )
+    };
+    let text = format!("{}\n{}\n", frame(0), frame(5));
+    let fps = f64::MIN_POSITIVE;
+    let reader = IdiapReader::new(text.as_bytes(), "tiny.txt", fps).unwrap();
+    let records: Vec<_> = idiap_to_records(reader).collect();
+    let (ok, err): (Vec<_>, Vec<_>) = records.iter().partition(|r| r.is_ok());
+    assert!(
+        ok.iter().all(|r| r.as_ref().unwrap().t() == 0.0),
+        "frame 0 is at t = 0"
+    );
+    assert_eq!(err.len(), 1, "{records:?}");
+    let msg = err[0].as_ref().unwrap_err().to_string();
+    assert!(
+        msg.starts_with("tiny.txt:2: field `frameIndex` (column 1): frame index 5 at ")
+            && msg.contains("not a finite time"),
+        "{msg}"
+    );
+    // Every record before the error is valid.
+    let mut writer = gazecal_recording::RecordingWriter::new(Vec::new());
+    writer
+        .write_header(&gazecal_recording::Header::new("tiny"))
+        .unwrap();
+    for record in ok {
+        writer.write(record.as_ref().unwrap()).unwrap();
+    }
+}

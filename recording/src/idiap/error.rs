@@ -59,6 +59,15 @@ pub enum IdiapProblem {
         /// The previous data line's frame index.
         previous: u64,
     },
+    /// `frameIndex / fps` is not a finite number of seconds (a huge index at a
+    /// tiny frame rate).
+    #[error("frame index {frame} at {fps} fps is not a finite time in seconds")]
+    TimeOverflow {
+        /// The frame index.
+        frame: u64,
+        /// The frame rate.
+        fps: f64,
+    },
     /// The same target name twice on one line.
     #[error("target {0:?} appears twice on the line")]
     DuplicateTarget(String),

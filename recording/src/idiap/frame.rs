@@ -169,6 +169,16 @@ pub(crate) fn parse_fields(
     if fields[0].is_empty() {
         return Err((0, IdiapProblem::EmptyField));
     }
+    let t = frame_index as f64 / fps;
+    if !t.is_finite() {
+        return Err((
+            1,
+            IdiapProblem::TimeOverflow {
+                frame: frame_index,
+                fps,
+            },
+        ));
+    }
     let mut targets = Vec::with_capacity((fields.len() - 17) / 5);
     for first in (17..fields.len()).step_by(5) {
         if fields[first].is_empty() {
@@ -184,7 +194,7 @@ pub(crate) fn parse_fields(
         line,
         id: fields[0].to_string(),
         frame_index,
-        t: frame_index as f64 / fps,
+        t,
         eye: vector(fields, 2)?,
         gaze_dir: vector(fields, 5)?,
         head_pos: vector(fields, 8)?,
