@@ -116,6 +116,15 @@ pub enum PayloadError {
         /// The id found (escaped if malformed).
         value: String,
     },
+    /// An id that the recording format reserves for another meaning (`aversion`, the VFOA of
+    /// looking at no target), so that it cannot name a target.
+    #[error("{field}: the id {value:?} is reserved")]
+    ReservedId {
+        /// The field.
+        field: Field,
+        /// The reserved id found.
+        value: &'static str,
+    },
     /// A byte buffer of the wrong size for the payload type ([`crate::Payload::from_bytes`]).
     #[error("payload: {actual} bytes, expected {expected}")]
     Size {
@@ -138,7 +147,8 @@ impl PayloadError {
             | PayloadError::Reserved { field, .. }
             | PayloadError::TooLarge { field, .. }
             | PayloadError::InvalidUtf8 { field, .. }
-            | PayloadError::UnexpectedId { field, .. } => Some(*field),
+            | PayloadError::UnexpectedId { field, .. }
+            | PayloadError::ReservedId { field, .. } => Some(*field),
             PayloadError::Size { .. } => None,
         }
     }
@@ -181,6 +191,10 @@ impl PayloadError {
                 valid_up_to,
             },
             PayloadError::UnexpectedId { field, value } => PayloadError::UnexpectedId {
+                field: f(field),
+                value,
+            },
+            PayloadError::ReservedId { field, value } => PayloadError::ReservedId {
                 field: f(field),
                 value,
             },

@@ -8,6 +8,10 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Largest allowed absolute value of a position coordinate, in metres.
 pub const POSITION_BOUND: f64 = 1e3;
+/// The id no target may have: in a session recording (and in the evaluation's annotations)
+/// `"aversion"` is the VFOA of looking at no known target, so a recording refuses a target of
+/// that name, and so does [`TargetUpdate::validate`].
+pub const RESERVED_TARGET_ID: &str = "aversion";
 /// Allowed deviation of a quaternion's norm from 1.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 0.01;
 
@@ -474,11 +478,17 @@ impl TargetUpdate {
         code("kind", self.kind, TargetKind::from_code).map(Some)
     }
 
-    /// Checks `t`, `id`, known `op`, a known `kind` (required for an update) and `pos` within
-    /// bounds (also for a removal).
+    /// Checks `t`, `id` (not the reserved [`RESERVED_TARGET_ID`]), known `op`, a known `kind`
+    /// (required for an update) and `pos` within bounds (also for a removal).
     pub fn validate(&self) -> Result<(), PayloadError> {
         time("t", self.t)?;
         required_id(Field::new("id"), &self.id)?;
+        if self.id == RESERVED_TARGET_ID {
+            return Err(PayloadError::ReservedId {
+                field: Field::new("id"),
+                value: RESERVED_TARGET_ID,
+            });
+        }
         let op = self.op()?;
         let kind = self.kind()?;
         if op == TargetOp::Update && kind.is_none() {

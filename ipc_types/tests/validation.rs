@@ -259,6 +259,24 @@ fn target_update() {
 
     refused(TargetUpdate { t: -1.0, ..g }, "t");
     refused(TargetUpdate { id: Id::EMPTY, ..g }, "id");
+    // Found by the payload_validation fuzz target: a target named "aversion" passed validation
+    // but cannot be recorded (the recording format reserves the name for looking at nothing).
+    for op in [g, gone] {
+        let msg = refused(
+            TargetUpdate {
+                id: id("aversion"),
+                ..op
+            },
+            "id",
+        );
+        assert_eq!(msg, "id: the id \"aversion\" is reserved");
+    }
+    TargetUpdate {
+        id: id("aversion2"),
+        ..g
+    }
+    .validate()
+    .unwrap();
     assert_eq!(refused(TargetUpdate { op: 3, ..g }, "op"), "op: unknown code 3");
     refused(TargetUpdate { op: 0, ..g }, "op");
     refused(TargetUpdate { kind: 0, ..g }, "kind");
