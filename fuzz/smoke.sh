@@ -56,8 +56,7 @@ for target in "${targets[@]}"; do
         echo "fuzz smoke: $target CRASHED; reproducer in fuzz/artifacts/$target/" >&2
         status=1
     else
-        grep -E "^(Done|stat::number_of_executed_units|stat::average_exec_per_sec)|cov: .*ft:" \
-            "$scratch/$target.log" | tail -n 3
+        grep -E "DONE|^Done" "$scratch/$target.log" | tail -n 2
     fi
 done
 exit "$status"
