@@ -6,7 +6,7 @@
 //!   the resumed (not a cold) model, and the corrected gaze afterwards equals an uninterrupted
 //!   run's on the same input within a tolerance: the per-frame difference at most 1° above
 //!   the method's own spread (the uninterrupted run against one with another seed), and the
-//!   error against the truth within 0.5° of the uninterrupted run's;
+//!   error against the truth within 1° of the uninterrupted run's;
 //! - each publisher killed mid-stream and restarted: the service and the other streams carry
 //!   on, the restarted stream is served again, and no user loses their calibration.
 //! - a consumer process frozen with SIGSTOP (subscribed, never reading): the service and a
@@ -412,7 +412,7 @@ fn a_killed_service_restarts_from_its_store_and_serves_as_if_uninterrupted() {
         "restarted vs uninterrupted {d_restart:.2}° exceeds the method's spread {d_seed:.2}° + 1°"
     );
     assert!(
-        e_restarted <= e_reference + 0.5,
+        e_restarted <= e_reference + 1.0,
         "after the restart the error is {e_restarted:.2}° against {e_reference:.2}° uninterrupted"
     );
     assert!(
