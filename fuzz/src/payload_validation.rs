@@ -309,8 +309,10 @@ fn control_request(r: &ControlRequest) {
     let model = ModelCode::from_code(r.model).expect("a valid request has a known model code");
     assert!(op == ControlOp::ForceModel || model == ModelCode::None);
     match op {
-        ControlOp::ListUsers => assert!(r.user == Id::EMPTY),
-        ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel => assert!(id_ok(&r.user)),
+        ControlOp::ListUsers | ControlOp::Stats => assert!(r.user == Id::EMPTY),
+        ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::DeleteUser => {
+            assert!(id_ok(&r.user))
+        }
         ControlOp::SetRefitPolicy => assert!(r.user == Id::EMPTY || id_ok(&r.user)),
     }
     assert!(time_ok(r.refit_every_seconds));

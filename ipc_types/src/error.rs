@@ -165,6 +165,7 @@ impl PayloadError {
             PayloadError::QuaternionNorm { .. } => RejectReason::BadQuaternion,
             PayloadError::Id { .. }
             | PayloadError::UnexpectedId { .. }
+            | PayloadError::ReservedId { .. }
             | PayloadError::InvalidUtf8 { .. } => RejectReason::BadId,
             PayloadError::UnknownCode { .. }
             | PayloadError::Reserved { .. }
