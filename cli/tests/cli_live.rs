@@ -6,7 +6,7 @@ use gazecal_clients::consumer::{CorrectedStream, Wake};
 use gazecal_recording::{Record, RecordingReader};
 use std::io::Write;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_gazecal");
@@ -18,36 +18,9 @@ fn unique_prefix(tag: &str) -> String {
     format!("gazecal-test/cli-{tag}-{}-{nanos}", std::process::id())
 }
 
-/// A child process stopped (SIGINT, then SIGKILL) when dropped, so a failing test leaves
-/// nothing running.
-struct Guard(Child);
-
-impl Guard {
-    fn interrupt_and_wait(&mut self) -> std::process::ExitStatus {
-        // SAFETY: a signal to our own, not yet reaped, child.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGINT) };
-        let started = Instant::now();
-        loop {
-            if let Some(status) = self.0.try_wait().unwrap() {
-                return status;
-            }
-            if started.elapsed() > Duration::from_secs(10) {
-                let _ = self.0.kill();
-                return self.0.wait().unwrap();
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
+#[path = "../../tests/process/guard.rs"]
+mod guard;
+use guard::Guard;
 
 fn event_exists(name: &str) -> bool {
     use iceoryx2::prelude::*;

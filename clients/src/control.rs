@@ -66,8 +66,9 @@ impl ControlClient {
     /// created here, which [`open`](Self::open) would do).
     pub fn connect(prefix: &str) -> Result<Option<ControlClient>> {
         let names = ServiceNames::new(prefix).with_context(|| format!("prefix {prefix:?}"))?;
+        // Creating a node removes dead nodes' resources (iceoryx2's default), so the existence
+        // check below does not see a control service of a crashed service.
         let node = transport::node(&format!("gazecal-control-probe-{}", std::process::id()))?;
-        node.try_cleanup_dead_nodes();
         if !transport::exists(names.control(), MessagingPattern::RequestResponse)? {
             return Ok(None);
         }

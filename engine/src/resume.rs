@@ -74,19 +74,19 @@ impl<R: Rng> OnlineCalibrator<R> {
     /// samples than were stored, the first `nmax` are kept (the set's
     /// order is random, so this is a uniform subset).
     pub fn resume(config: OnlineConfig, rng: R, state: &CalibratorState) -> Result<Self, ResumeError> {
-        if let Some(index) = state.samples.iter().position(|s| !s.is_finite()) {
-            return Err(ResumeError::NonFiniteSample { index });
-        }
         if state.current.is_some_and(|fit| !fit.params.is_finite()) {
             return Err(ResumeError::NonFiniteFit);
         }
         let mut set = OnlineSet::new(config.nmax);
         let keep = config.nmax.map_or(state.samples.len(), |cap| cap.max(1));
-        for sample in state.samples.iter().take(keep) {
-            // Checked finite above, so the push cannot fail.
-            set.samples
-                .push(*sample)
-                .map_err(|_| ResumeError::NonFiniteSample { index: 0 })?;
+        // Every stored sample must be finite, also those beyond the capacity.
+        for (index, sample) in state.samples.iter().enumerate() {
+            let refused = ResumeError::NonFiniteSample { index };
+            if index < keep {
+                set.samples.push(*sample).map_err(|_| refused)?;
+            } else if !sample.is_finite() {
+                return Err(refused);
+            }
         }
         set.accepted = state.accepted.max(set.len() as u64);
         let mut schedule = RefitSchedule::new(config.refit);

@@ -284,7 +284,7 @@ impl Calibration {
         let resumed = self.resume(name);
         match index {
             Some(i) => {
-                let cal = resumed.unwrap_or_else(|| self.cold(i));
+                let cal = resumed.unwrap_or_else(|| cold_calibration(&self.config, i));
                 if let Some(slot) = self.users.get_mut(i) {
                     *slot = Some(cal);
                 }
@@ -336,11 +336,6 @@ impl Calibration {
                 None
             }
         }
-    }
-
-    /// A new calibration for the adapter's user `index`.
-    fn cold(&self, index: usize) -> UserCalibration {
-        cold_calibration(&self.config, index)
     }
 
     /// Writes a leaving user to the store and frees their calibration.
@@ -468,7 +463,7 @@ impl Calibration {
             .get(index)
             .and_then(Option::as_ref)
             .map_or(0, |c| c.generation);
-        let mut fresh = self.cold(index);
+        let mut fresh = cold_calibration(&self.config, index);
         fresh.generation = generation + 1;
         // Not dirty: nothing is stored until they give new samples.
         fresh.dirty = false;

@@ -103,16 +103,9 @@ impl Ports {
             .config(&Config::default())
             .create::<ipc::Service>()
             .context("cannot create the iceoryx2 node")?;
-        // Resources of crashed processes (a service killed with -9, a dead
-        // publisher) would hold ports and block names: removed before opening.
-        let cleanup = node.try_cleanup_dead_nodes();
-        if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
-            tracing::info!(
-                cleaned = cleanup.cleanups,
-                failed = cleanup.failed_cleanups,
-                "stale iceoryx2 nodes of crashed processes removed"
-            );
-        }
+        // Creating the node has removed the resources of crashed processes
+        // (a service killed with -9, a dead publisher): iceoryx2's default
+        // `cleanup_dead_nodes_on_creation`, which `Config::default()` keeps.
         macro_rules! pubsub {
             ($qos:expr, $name:expr, $t:ty) => {
                 $qos.apply(
@@ -450,10 +443,7 @@ pub fn run(
             requests += 1;
             stats.received += 1;
             let request = *active;
-            if request.op() == Ok(ControlOp::DeleteUser) {
-                known.remove(request.user.as_bytes());
-            }
-            let response = answer(&request, &registry, &slots, to_calib, &mut stats);
+            let response = answer(&request, &registry, &slots, &mut known, to_calib, &mut stats);
             active.send_copy(response).context("control response")?;
         }
         work += requests;
@@ -616,6 +606,7 @@ fn answer(
     request: &ControlRequest,
     registry: &Registry,
     slots: &[SlotState],
+    known: &mut KnownParams,
     to_calib: &mut rtrb::Producer<Inbound>,
     stats: &mut HotStats,
 ) -> ControlResponse {
@@ -672,6 +663,7 @@ fn answer(
             }
         },
         ControlOp::DeleteUser => {
+            known.remove(request.user.as_bytes());
             // The user may be stored without being served: always forwarded.
             forward(to_calib, Inbound::Control(*request), stats);
             let mut r = ControlResponse::reply(request, Status::Ok);

@@ -62,7 +62,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
         None
     };
     let known = match &persist {
-        Some(_) => known_params(&config.store.resolve(&config.prefix))?,
+        Some(persist) => known_params(persist)?,
         None => hot::KnownParams::new(),
     };
     let (mut to_calib, mut inbound) = rtrb::RingBuffer::new(RING);
@@ -121,10 +121,8 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
 }
 
 /// Every stored user's model, for the IPC thread (see [`hot::KnownParams`]).
-fn known_params(path: &std::path::Path) -> anyhow::Result<hot::KnownParams> {
-    let fits = store::Store::open_read_only(path)
-        .and_then(|s| s.fits())
-        .context("cannot read the stored models")?;
+fn known_params(persist: &persist::Persistence) -> anyhow::Result<hot::KnownParams> {
+    let fits = persist.fits().context("cannot read the stored models")?;
     let mut known = hot::KnownParams::with_capacity(fits.len() * 2);
     for (name, fit, generation, samples) in fits {
         let Ok(id) = gazecal_ipc_types::Id::new(&name) else {

@@ -185,6 +185,11 @@ impl Persistence {
         Ok(self.reader.load(id)?.map(Arc::new))
     }
 
+    /// Every calibrated user's stored fit ([`Store::fits`]), read once at start.
+    pub fn fits(&self) -> Result<Vec<(String, crate::store::StoredFit, u64, u64)>, StoreError> {
+        self.reader.fits()
+    }
+
     /// Waits until everything queued is written, then stops the writer.
     pub fn close(&mut self) {
         self.writer = None;
@@ -192,6 +197,12 @@ impl Persistence {
             if thread.join().is_err() {
                 tracing::error!("the store's writer thread panicked");
             }
+            tracing::info!(
+                commits = self.stats.commits.load(Ordering::Relaxed),
+                users_written = self.stats.users_written.load(Ordering::Relaxed),
+                failures = self.stats.failures.load(Ordering::Relaxed),
+                "calibration store closed"
+            );
         }
     }
 }

@@ -21,10 +21,14 @@ use gazecal_ipc_types::{ServiceNames, CORRECTED_FLAG_CALIBRATED};
 use gazecal_service::store::Store;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+#[path = "guard.rs"]
+mod guard;
+use guard::Guard;
 
 const BIN: &str = env!("CARGO_BIN_EXE_gazecal");
 /// Replay speed: a 36 s session in 18 s.
@@ -38,60 +42,6 @@ fn unique_prefix(tag: &str) -> String {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());
     format!("gazecal-test/faults-{tag}-{}-{nanos}", std::process::id())
-}
-
-/// A child process, SIGKILLed when dropped so a failing test leaves nothing running.
-struct Guard(Child);
-
-impl Guard {
-    fn kill9(&mut self) {
-        // SIGKILL: no handler, no flush, no cleanup.
-        self.0.kill().unwrap();
-        self.0.wait().unwrap();
-    }
-
-    fn interrupt_and_wait(&mut self) -> std::process::ExitStatus {
-        // SAFETY: a signal to our own, not yet reaped, child.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGINT) };
-        let started = Instant::now();
-        loop {
-            if let Some(status) = self.0.try_wait().unwrap() {
-                return status;
-            }
-            if started.elapsed() > Duration::from_secs(15) {
-                let _ = self.0.kill();
-                return self.0.wait().unwrap();
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    fn wait_exit(&mut self, timeout: Duration) -> std::process::ExitStatus {
-        let started = Instant::now();
-        loop {
-            if let Some(status) = self.0.try_wait().unwrap() {
-                return status;
-            }
-            assert!(
-                started.elapsed() < timeout,
-                "process did not finish in {timeout:?}"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    fn alive(&mut self) -> bool {
-        matches!(self.0.try_wait(), Ok(None))
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
 }
 
 fn simulate(dir: &Path, seed: u64) -> PathBuf {
@@ -169,6 +119,26 @@ fn publish_at(role: &str, recording: &Path, prefix: &str, start_ns: u64, speed: 
     Guard(child)
 }
 
+/// The three publishers of `recording` at `speed`, due to start in 500 ms.
+fn start_replay(recording: &Path, prefix: &str, speed: f64) -> (Vec<Guard>, u64) {
+    let start = gazecal_clients::clock::monotonic_ns() + 500_000_000;
+    let publishers = ROLES
+        .iter()
+        .map(|r| publish_at(r, recording, prefix, start, speed))
+        .collect();
+    (publishers, start)
+}
+
+/// Waits for every publisher to finish its replay successfully.
+fn wait_all(publishers: &mut [Guard]) {
+    for p in publishers {
+        assert!(
+            p.wait_exit(Duration::from_secs(60)).success(),
+            "a publisher failed"
+        );
+    }
+}
+
 /// One corrected frame as this process received it.
 #[derive(Debug, Clone, Copy)]
 struct Got {
@@ -177,6 +147,28 @@ struct Got {
     calibrated: bool,
     generation: u64,
     at: Instant,
+}
+
+/// The corrected stream of a prefix, collected on a thread of its own.
+struct Consumer {
+    stop: Arc<AtomicBool>,
+    handle: std::thread::JoinHandle<HashMap<String, Vec<Got>>>,
+}
+
+impl Consumer {
+    /// Subscribes to the corrected stream of `prefix` (returns once subscribed).
+    fn start(prefix: &str) -> Consumer {
+        let stop = Arc::new(AtomicBool::new(false));
+        let handle = consume(prefix, Arc::clone(&stop));
+        Consumer { stop, handle }
+    }
+
+    /// Waits 300 ms for the last frames, then stops; every frame received, by user.
+    fn finish(self) -> HashMap<String, Vec<Got>> {
+        std::thread::sleep(Duration::from_millis(300));
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.join().unwrap()
+    }
 }
 
 /// Collects the corrected stream of `prefix` on a thread until `stop`.
@@ -240,20 +232,12 @@ fn now_unix_ms() -> u64 {
 fn uninterrupted(recording: &Path, dir: &Path, seed: u64) -> HashMap<String, Vec<Got>> {
     let prefix = unique_prefix("plain");
     let (mut service, _) = serve(&prefix, &dir.join(format!("plain-{seed}.sqlite")), Some(seed));
-    let stop = Arc::new(AtomicBool::new(false));
-    let consumer = consume(&prefix, Arc::clone(&stop));
-    let start = gazecal_clients::clock::monotonic_ns() + 500_000_000;
-    let mut publishers: Vec<Guard> = ROLES
-        .iter()
-        .map(|r| publish(r, recording, &prefix, start))
-        .collect();
-    for p in &mut publishers {
-        assert!(p.wait_exit(Duration::from_secs(60)).success());
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    stop.store(true, Ordering::Relaxed);
+    let consumer = Consumer::start(&prefix);
+    let (mut publishers, _) = start_replay(recording, &prefix, SPEED);
+    wait_all(&mut publishers);
+    let got = consumer.finish();
     assert!(service.interrupt_and_wait().success());
-    consumer.join().unwrap()
+    got
 }
 
 #[test]
@@ -270,13 +254,8 @@ fn a_killed_service_restarts_from_its_store_and_serves_as_if_uninterrupted() {
     let prefix = unique_prefix("kill");
     let store_path = dir.path().join("killed.sqlite");
     let (mut service, _) = serve(&prefix, &store_path, None);
-    let stop = Arc::new(AtomicBool::new(false));
-    let consumer = consume(&prefix, Arc::clone(&stop));
-    let start = gazecal_clients::clock::monotonic_ns() + 500_000_000;
-    let mut publishers: Vec<Guard> = ROLES
-        .iter()
-        .map(|r| publish(r, &recording, &prefix, start))
-        .collect();
+    let consumer = Consumer::start(&prefix);
+    let (mut publishers, _) = start_replay(&recording, &prefix, SPEED);
 
     // Kill the service at session time ≈ 20 s (10 s of wall time at speed 2).
     let kill_wall = Duration::from_millis(500) + Duration::from_secs_f64(20.0 / SPEED);
@@ -309,19 +288,12 @@ fn a_killed_service_restarts_from_its_store_and_serves_as_if_uninterrupted() {
     // 2. Restart on the same store while the publishers carry on.
     std::thread::sleep(Duration::from_millis(300));
     let (mut service, restarted) = serve(&prefix, &store_path, None);
-    for p in &mut publishers {
-        assert!(
-            p.wait_exit(Duration::from_secs(60)).success(),
-            "a publisher failed"
-        );
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    stop.store(true, Ordering::Relaxed);
+    wait_all(&mut publishers);
+    let got = consumer.finish();
     assert!(
         service.interrupt_and_wait().success(),
         "clean stop after the restart"
     );
-    let got = consumer.join().unwrap();
 
     for (user, frames) in &got {
         let (stored_gen, ..) = stored[user];
@@ -452,13 +424,8 @@ fn killed_publishers_restart_and_the_service_carries_on() {
     let prefix = unique_prefix("pubkill");
     let store_path = dir.path().join("store.sqlite");
     let (mut service, _) = serve(&prefix, &store_path, None);
-    let stop = Arc::new(AtomicBool::new(false));
-    let consumer = consume(&prefix, Arc::clone(&stop));
-    let start = gazecal_clients::clock::monotonic_ns() + 500_000_000;
-    let mut publishers: Vec<Guard> = ROLES
-        .iter()
-        .map(|r| publish(r, &recording, &prefix, start))
-        .collect();
+    let consumer = Consumer::start(&prefix);
+    let (mut publishers, start) = start_replay(&recording, &prefix, SPEED);
     let t0 = Instant::now() + Duration::from_millis(500);
 
     // Kill and restart each publisher in turn: context at session 8 s, scene at 14 s,
@@ -474,13 +441,9 @@ fn killed_publishers_restart_and_the_service_carries_on() {
         publishers[index] = publish(ROLES[index], &recording, &prefix, start);
         gaps.push((ROLES[index], killed, Instant::now()));
     }
-    for p in &mut publishers {
-        assert!(p.wait_exit(Duration::from_secs(60)).success());
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    stop.store(true, Ordering::Relaxed);
+    wait_all(&mut publishers);
+    let got = consumer.finish();
     assert!(service.interrupt_and_wait().success());
-    let got = consumer.join().unwrap();
     assert_eq!(got.len(), 4);
 
     let (_, est_killed, est_restarted) = gaps[2];
@@ -554,19 +517,10 @@ fn a_consumer_that_stops_reading_never_stalls_the_service() {
     // SAFETY: a signal to our own child.
     unsafe { libc::kill(frozen.0.id() as i32, libc::SIGSTOP) };
 
-    let stop = Arc::new(AtomicBool::new(false));
-    let consumer = consume(&prefix, Arc::clone(&stop));
-    let start = gazecal_clients::clock::monotonic_ns() + 500_000_000;
-    let mut publishers: Vec<Guard> = ROLES
-        .iter()
-        .map(|r| publish(r, &recording, &prefix, start))
-        .collect();
-    for p in &mut publishers {
-        assert!(p.wait_exit(Duration::from_secs(60)).success());
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    stop.store(true, Ordering::Relaxed);
-    let got = consumer.join().unwrap();
+    let consumer = Consumer::start(&prefix);
+    let (mut publishers, _) = start_replay(&recording, &prefix, SPEED);
+    wait_all(&mut publishers);
+    let got = consumer.finish();
     assert!(service.alive(), "the service is alive");
     assert!(service.interrupt_and_wait().success(), "and stops cleanly");
     // SAFETY: a signal to our own child.
@@ -610,18 +564,8 @@ fn a_returning_user_resumes_from_the_stored_model() {
     let prefix = unique_prefix("return");
     let store_path = dir.path().join("store.sqlite");
     let (mut service, _) = serve_with(&prefix, &store_path, "idle_timeout_s = 1.0\n");
-    let stop = Arc::new(AtomicBool::new(false));
-    let consumer = consume(&prefix, Arc::clone(&stop));
-    let replay = |recording: &Path| {
-        let start = gazecal_clients::clock::monotonic_ns() + 300_000_000;
-        let mut publishers: Vec<Guard> = ROLES
-            .iter()
-            .map(|r| publish_at(r, recording, &prefix, start, 4.0))
-            .collect();
-        for p in &mut publishers {
-            assert!(p.wait_exit(Duration::from_secs(60)).success());
-        }
-    };
+    let consumer = Consumer::start(&prefix);
+    let replay = |recording: &Path| wait_all(&mut start_replay(recording, &prefix, 4.0).0);
     replay(&first);
     // Everyone leaves: after the idle timeout they are expired, written and freed.
     std::thread::sleep(Duration::from_millis(2500));
@@ -647,10 +591,8 @@ fn a_returning_user_resumes_from_the_stored_model() {
     assert!(stored.len() >= 3, "the users parked calibrated: {stored:?}");
 
     replay(&second);
-    std::thread::sleep(Duration::from_millis(300));
-    stop.store(true, Ordering::Relaxed);
+    let got = consumer.finish();
     assert!(service.interrupt_and_wait().success());
-    let got = consumer.join().unwrap();
     for (user, generation) in &stored {
         let back: Vec<&Got> = got[user].iter().filter(|g| g.t >= 40.0).collect();
         let first_back = back
