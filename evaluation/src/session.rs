@@ -5,7 +5,10 @@
 //!
 //! It keeps only the current scene (targets, who speaks) and per-user state
 //! (the labeller with its bounded history, the latest frame), so memory does
-//! not grow with the session. It is pure — no threads, no I/O, no clock —
+//! not grow with the session's length. A live caller, whose users come and
+//! go, releases the labeller of each user who left
+//! ([`SessionAdapter::release_user`]); what remains per user ever seen is
+//! its index, id and name (about 200 bytes). It is pure — no threads, no I/O, no clock —
 //! so the live service can drive it with the same records it receives.
 
 use gazecal_engine::geometry::{angles, head_rotation, target_direction};
@@ -166,7 +169,9 @@ pub struct SessionError(pub String);
 #[derive(Debug, Clone)]
 struct UserState {
     id: TargetId,
-    labeller: WeakLabeller,
+    /// `None` once released ([`SessionAdapter::release_user`]) until the
+    /// user's next frame.
+    labeller: Option<WeakLabeller>,
     /// Time of the latest frame, if any.
     last_t: Option<f64>,
 }
@@ -223,6 +228,23 @@ impl SessionAdapter {
             .and_then(|id| self.user_index.get(&id).copied())
     }
 
+    /// Frees the labeller of user `name` and its frame history (26 KiB
+    /// with the default 256 frames) when the user has left: a live service
+    /// sees users come and go, and would otherwise keep a history for every
+    /// user ever seen. The user keeps its index and id; its next frame
+    /// starts a fresh labeller, as if its history had aged out, so only an
+    /// event arriving after the release for frames before it labels
+    /// nothing. Returns false for a user that never had a frame.
+    pub fn release_user(&mut self, name: &str) -> bool {
+        match self.user(name) {
+            Some(index) => {
+                self.users[index].labeller = None;
+                true
+            }
+            None => false,
+        }
+    }
+
     fn user_or_add(&mut self, name: &str, sink: &mut impl SessionSink) -> usize {
         let id = self.interner.intern(name);
         if let Some(index) = self.user_index.get(&id) {
@@ -231,7 +253,7 @@ impl SessionAdapter {
         let index = self.users.len();
         self.users.push(UserState {
             id,
-            labeller: WeakLabeller::new(id, self.config),
+            labeller: Some(WeakLabeller::new(id, self.config)),
             last_t: None,
         });
         self.user_index.insert(id, index);
@@ -275,12 +297,17 @@ impl SessionAdapter {
                     head_rot,
                     blink: *blink,
                 };
+                let config = self.config;
                 let state = &mut self.users[index];
                 self.scene.views_for(state.id, &frame, &mut self.views);
                 state.last_t = Some(*t);
                 sink.frame(index, &frame, &self.views);
                 let speakers = self.scene.speaking().speakers();
-                if let Some(label) = state.labeller.on_frame(&frame, speakers, &self.views) {
+                let id = state.id;
+                let labeller = state
+                    .labeller
+                    .get_or_insert_with(|| WeakLabeller::new(id, config));
+                if let Some(label) = labeller.on_frame(&frame, speakers, &self.views) {
                     sink.label(index, &label, LabelSource::Conversation);
                 }
             }
@@ -299,9 +326,12 @@ impl SessionAdapter {
                         ))
                     })?,
                 };
-                self.users[index].labeller.on_action(*t, &pos, label, |l| {
-                    sink.label(index, &l, LabelSource::Manipulation);
-                });
+                // A released user has no frames left to label.
+                if let Some(labeller) = &self.users[index].labeller {
+                    labeller.on_action(*t, &pos, label, |l| {
+                        sink.label(index, &l, LabelSource::Manipulation);
+                    });
+                }
             }
             Record::Truth { t, user, vfoa, gaze } => {
                 let index = self.user(user).filter(|i| self.users[*i].last_t == Some(*t));
@@ -326,5 +356,109 @@ impl SessionAdapter {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gazecal_recording::ActionKind;
+
+    /// Counts labels by prior.
+    #[derive(Default)]
+    struct Labels {
+        conversation: usize,
+        manipulation: usize,
+    }
+
+    impl SessionSink for Labels {
+        fn frame(&mut self, _user: usize, _frame: &UserFrame, _targets: &[TargetView]) {}
+
+        fn label(&mut self, _user: usize, _label: &Labelled, source: LabelSource) {
+            match source {
+                LabelSource::Conversation => self.conversation += 1,
+                LabelSource::Manipulation => self.manipulation += 1,
+            }
+        }
+    }
+
+    fn gaze(t: f64) -> Record {
+        Record::Gaze {
+            t,
+            user: "u".into(),
+            eye: [0.0, 1.2, 0.0],
+            head_rot: [1.0, 0.0, 0.0, 0.0],
+            gaze: [0.05, -0.1],
+            head: [0.0, 0.0],
+            blink: false,
+        }
+    }
+
+    /// One second of frames of user "u" next to a cup, optionally released,
+    /// then a grasp of the cup at 1.5 s, whose window [0.5, 0.9] s holds 13
+    /// of those frames.
+    fn grasp_after(release: bool) -> (SessionAdapter, Labels) {
+        let mut adapter = SessionAdapter::new(LabelConfig::default());
+        let mut sink = Labels::default();
+        let cup = Record::Target {
+            t: 0.0,
+            id: "cup".into(),
+            kind: TargetKind::Object,
+            pos: [0.2, 1.0, 1.0],
+        };
+        adapter.push(&cup, &mut sink).unwrap();
+        for k in 0..30 {
+            adapter.push(&gaze(f64::from(k) / 30.0), &mut sink).unwrap();
+        }
+        if release {
+            assert!(adapter.release_user("u"));
+        }
+        let grasp = Record::Action {
+            t: 1.5,
+            user: "u".into(),
+            object: "cup".into(),
+            action: ActionKind::Grasp,
+            pos: None,
+        };
+        adapter.push(&grasp, &mut sink).unwrap();
+        (adapter, sink)
+    }
+
+    #[test]
+    fn a_released_user_keeps_no_frames_and_labels_again_from_its_next_frame() {
+        let (_, kept) = grasp_after(false);
+        assert_eq!(
+            kept.manipulation, 13,
+            "without a release the window's frames are labelled"
+        );
+        let (mut adapter, mut released) = grasp_after(true);
+        assert_eq!(released.manipulation, 0, "the released history is gone");
+        assert!(!adapter.release_user("nobody"));
+
+        // The user comes back: same index, a fresh labeller.
+        let person = Record::Target {
+            t: 2.0,
+            id: "p".into(),
+            kind: TargetKind::Person,
+            pos: [-0.3, 1.3, 1.5],
+        };
+        adapter.push(&person, &mut released).unwrap();
+        let speech = Record::Speech {
+            t: 2.0,
+            id: "p".into(),
+            speaking: true,
+        };
+        adapter.push(&speech, &mut released).unwrap();
+        for k in 0..10 {
+            adapter
+                .push(&gaze(2.0 + f64::from(k) / 30.0), &mut released)
+                .unwrap();
+        }
+        assert_eq!(adapter.user("u"), Some(0));
+        assert_eq!(adapter.user_count(), 1);
+        assert_eq!(
+            released.conversation, 10,
+            "every frame while p speaks is labelled"
+        );
     }
 }

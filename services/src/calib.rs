@@ -96,11 +96,12 @@ pub struct Calibration {
     aligner: Aligner<Item>,
     adapter: SessionAdapter,
     /// Indexed like the adapter's users (order of first aligned frame);
-    /// `None` while parked in the store (the user left).
-    users: Vec<Option<UserCalibration>>,
+    /// `None` while parked in the store (the user left). Boxed, so that a
+    /// parked user costs a pointer here, not a calibrator (1.3 KiB).
+    users: Vec<Option<Box<UserCalibration>>>,
     /// Calibrations resumed from the store for users the adapter has not
     /// seen yet (taken when it adds them).
-    staged: HashMap<String, UserCalibration>,
+    staged: HashMap<String, Box<UserCalibration>>,
     persist: Option<Persistence>,
     /// Their names, same index.
     names: Vec<String>,
@@ -186,6 +187,8 @@ impl Calibration {
                 if let Ok(name) = user.as_str() {
                     self.slots.remove(name);
                     self.park(name);
+                    // Their frame history is of no use once they left.
+                    self.adapter.release_user(name);
                 }
                 Ok(())
             }
@@ -265,8 +268,8 @@ impl Calibration {
     /// The calibration of `name` in memory, if any.
     fn calibration_of(&self, name: &str) -> Option<&UserCalibration> {
         match self.adapter.user(name) {
-            Some(index) => self.users.get(index)?.as_ref(),
-            None => self.staged.get(name),
+            Some(index) => self.users.get(index)?.as_deref(),
+            None => self.staged.get(name).map(Box::as_ref),
         }
     }
 
@@ -298,7 +301,7 @@ impl Calibration {
     }
 
     /// `name`'s calibration from the store, if stored and readable.
-    fn resume(&mut self, name: &str) -> Option<UserCalibration> {
+    fn resume(&mut self, name: &str) -> Option<Box<UserCalibration>> {
         let persist = self.persist.as_mut()?;
         let stored = match persist.load(name) {
             Ok(stored) => stored?,
@@ -321,11 +324,11 @@ impl Calibration {
                     model = ?state.current.map(|f| f.model),
                     "resumed the stored calibration"
                 );
-                Some(UserCalibration {
+                Some(Box::new(UserCalibration {
                     calibrator,
                     generation: stored.generation,
                     dirty: false,
-                })
+                }))
             }
             Err(e) => {
                 self.stats.resume_errors += 1;
@@ -339,8 +342,8 @@ impl Calibration {
     }
 
     /// A new calibration for the adapter's user `index`.
-    fn cold(&self, index: usize) -> UserCalibration {
-        cold_calibration(&self.config, index)
+    fn cold(&self, index: usize) -> Box<UserCalibration> {
+        Box::new(cold_calibration(&self.config, index))
     }
 
     /// Writes a leaving user to the store and frees their calibration.
@@ -527,8 +530,8 @@ fn publish_params(cal: &UserCalibration, name: &str, slot: SlotRef, out: &mut im
 /// The session adapter's callbacks during one record.
 struct Sink<'a> {
     config: &'a ServiceConfig,
-    users: &'a mut Vec<Option<UserCalibration>>,
-    staged: &'a mut HashMap<String, UserCalibration>,
+    users: &'a mut Vec<Option<Box<UserCalibration>>>,
+    staged: &'a mut HashMap<String, Box<UserCalibration>>,
     names: &'a mut Vec<String>,
     current: Option<(GazeFrame, SlotRef, u64)>,
     threshold: f64,
@@ -547,7 +550,8 @@ impl SessionSink for Sink<'_> {
         self.names[user] = name.to_owned();
         while self.users.len() <= user {
             let index = self.users.len();
-            self.users.push(Some(cold_calibration(self.config, index)));
+            self.users
+                .push(Some(Box::new(cold_calibration(self.config, index))));
         }
         if let Some(resumed) = self.staged.remove(name) {
             self.users[user] = Some(resumed);
