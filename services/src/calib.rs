@@ -76,6 +76,9 @@ pub struct CalibStats {
     pub resume_errors: u64,
     /// Users written to the store on leaving (and freed from memory).
     pub parked: u64,
+    /// Leaving users kept in memory because the store's writer was backed
+    /// up (e.g. many users expiring at once); parked at a later flush.
+    pub parks_deferred: u64,
     /// Labels dropped because their user's calibration was not in memory.
     pub labels_unplaced: u64,
 }
@@ -107,6 +110,9 @@ pub struct Calibration {
     names: Vec<String>,
     /// Slot of each user name currently served.
     slots: HashMap<String, SlotRef>,
+    /// Users who left while the store's writer was backed up: still in
+    /// memory, parked again at the next flush unless they came back.
+    unparked: Vec<String>,
     stats: CalibStats,
     threshold: f64,
 }
@@ -128,6 +134,7 @@ impl Calibration {
             persist,
             names: Vec::new(),
             slots: HashMap::new(),
+            unparked: Vec::new(),
             stats: CalibStats::default(),
             threshold: config.vfoa_threshold_deg.to_radians(),
             config,
@@ -224,6 +231,7 @@ impl Calibration {
         }
         if self.persist.as_ref().is_some_and(|p| p.due(now)) {
             self.save_changed(false);
+            self.retry_parks();
             if let Some(p) = &mut self.persist {
                 p.flushed(now);
             }
@@ -359,6 +367,18 @@ impl Calibration {
         if persist.park(stored(name, cal, |id| interner.name(id))) {
             self.users[index] = None;
             self.stats.parked += 1;
+        } else if !self.unparked.iter().any(|n| n == name) {
+            self.stats.parks_deferred += 1;
+            self.unparked.push(name.to_owned());
+        }
+    }
+
+    /// Parks the users whose parking was deferred and who have not come back.
+    fn retry_parks(&mut self) {
+        for name in std::mem::take(&mut self.unparked) {
+            if !self.slots.contains_key(&name) {
+                self.park(&name);
+            }
         }
     }
 
