@@ -66,6 +66,8 @@ pub struct Options {
     pub idle_timeout_s: f64,
     /// Seed of the population, the profiles and the noise.
     pub seed: u64,
+    /// The service's `online.nmax` (most samples a calibration keeps), when not its default.
+    pub nmax: Option<usize>,
     /// Where to keep the service's log (it is removed with the temporary directory).
     pub log: Option<std::path::PathBuf>,
 }
@@ -79,6 +81,8 @@ const HELP: &str =
   --present N      users present at once (default 40; the service's capacity is 64)
   --idle-timeout S the service's idle_timeout_s (default 2)
   --seed N         seed of the population and the gaze noise (default 1)
+  --nmax N         the service's online.nmax (default: the service's, 1000); a small one
+                   fills every calibration set in one visit
   --log FILE       keep a copy of the service's log (info level; SOAK_SERVICE_LOG sets the filter)
 Needs target/release/gazecal-service: `cargo build --release -p gazecal-service`.";
 
@@ -92,6 +96,7 @@ fn parse_options() -> Result<Options> {
         idle_timeout_s: 2.0,
         seed: 1,
         log: None,
+        nmax: None,
     };
     let mut users = None;
     let mut minutes = None;
@@ -112,6 +117,7 @@ fn parse_options() -> Result<Options> {
             "--idle-timeout" => o.idle_timeout_s = value(&mut it, a)?.parse().context("--idle-timeout")?,
             "--seed" => o.seed = value(&mut it, a)?.parse().context("--seed")?,
             "--log" => o.log = Some(value(&mut it, a)?.into()),
+            "--nmax" => o.nmax = Some(value(&mut it, a)?.parse().context("--nmax")?),
             "-h" | "--help" => {
                 println!("{HELP}");
                 std::process::exit(0);
@@ -126,6 +132,9 @@ fn parse_options() -> Result<Options> {
     }
     if o.users == 0 || o.users > 99_999 {
         bail!("--users must be in 1..=99999");
+    }
+    if o.nmax.is_some_and(|n| !(10..=100_000).contains(&n)) {
+        bail!("--nmax must be in 10..=100000");
     }
     if o.present == 0 || o.present > qos::MAX_USERS {
         bail!("--present must be in 1..={}", qos::MAX_USERS);
@@ -180,15 +189,15 @@ fn run(options: &Options, binary: &Path, dir: &Path, log_path: &Path) -> Result<
     let names = ServiceNames::new(&prefix).context("service prefix")?;
     let store = dir.join("store.sqlite");
     let config = dir.join("service.toml");
-    std::fs::write(
-        &config,
-        format!(
-            "prefix = {prefix:?}\ncapacity = 64\nidle_timeout_s = {}\n\n[store]\nenabled = true\npath = {:?}\n",
-            options.idle_timeout_s,
-            store.display().to_string()
-        ),
-    )
-    .context("cannot write the service configuration")?;
+    let mut toml = format!(
+        "prefix = {prefix:?}\ncapacity = 64\nidle_timeout_s = {}\n\n[store]\nenabled = true\npath = {:?}\n",
+        options.idle_timeout_s,
+        store.display().to_string()
+    );
+    if let Some(nmax) = options.nmax {
+        toml.push_str(&format!("\n[online]\nnmax = {nmax}\nmodel = \"auto\"\n"));
+    }
+    std::fs::write(&config, toml).context("cannot write the service configuration")?;
 
     let mut service = ServiceGuard::start(binary, &prefix, &config, log_path)?;
     let started = Instant::now();

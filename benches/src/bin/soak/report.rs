@@ -7,6 +7,8 @@ use std::process::ExitStatus;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
+use gazecal_service::align::STREAMS;
+
 use crate::check::{Checker, Checks};
 use crate::process::Memory;
 use crate::world::NEW_USERS_UNTIL;
@@ -101,8 +103,11 @@ pub struct Summary {
 }
 
 /// Buffers the service allocates once at start and fills page by page as records pass
-/// through them: their pages count in RSS only once touched, so RSS rises during the first
-/// minutes up to this bound without anything growing.
+/// through them (a ring's or a `VecDeque`'s head moves on through the whole buffer): their
+/// pages count in RSS only once touched, so RSS rises up to this bound without anything
+/// growing — within a minute for the inbound ring and the gaze queue, in about 20 minutes
+/// for the outbound ring (parameter updates only, in immediate serving), in hours for the
+/// target and speech queues.
 #[derive(Debug, Clone, Serialize)]
 pub struct Preallocated {
     /// Messages in each of the two rings between the service's threads (`RING` in
@@ -116,8 +121,8 @@ pub struct Preallocated {
     pub align_capacity: usize,
     /// Size of one queued record.
     pub item_bytes: usize,
-    /// Both rings and the gaze queue, fully touched.
-    pub rings_and_gaze_queue_mib: f64,
+    /// Both rings and the four queues, fully touched.
+    pub rings_and_queues_mib: f64,
     /// A weak labeller's frame history (`labels.history_capacity` frames), per user.
     pub labeller_history_kib: f64,
 }
@@ -132,14 +137,15 @@ pub fn preallocated() -> Preallocated {
         std::mem::size_of::<messages::Outbound>(),
     );
     let item_bytes = std::mem::size_of::<Item>();
-    let bytes = ring_capacity * (inbound_bytes + outbound_bytes) + config.align_capacity * item_bytes;
+    let bytes =
+        ring_capacity * (inbound_bytes + outbound_bytes) + STREAMS * config.align_capacity * item_bytes;
     Preallocated {
         ring_capacity,
         inbound_bytes,
         outbound_bytes,
         align_capacity: config.align_capacity,
         item_bytes,
-        rings_and_gaze_queue_mib: bytes as f64 / (1024.0 * 1024.0),
+        rings_and_queues_mib: bytes as f64 / (1024.0 * 1024.0),
         labeller_history_kib: (config.labels.history_capacity
             * std::mem::size_of::<gazecal_engine::prior::UserFrame>()) as f64
             / 1024.0,
@@ -440,8 +446,14 @@ pub fn print_report(report: &Report, json: bool) -> Result<()> {
     let o = &report.options;
     writeln!(
         text,
-        "\nsoak: {:.1} min, {} distinct users, {} present at once, idle timeout {} s, seed {}\nmachine: {}\n",
-        o.minutes, o.users, o.present, o.idle_timeout_s, o.seed, report.machine
+        "\nsoak: {:.1} min, {} distinct users, {} present at once, idle timeout {} s, nmax {}, seed {}\nmachine: {}\n",
+        o.minutes,
+        o.users,
+        o.present,
+        o.idle_timeout_s,
+        o.nmax.map_or("1000 (default)".into(), |n| n.to_string()),
+        o.seed,
+        report.machine
     )?;
     writeln!(
         text,
@@ -527,8 +539,8 @@ pub fn print_report(report: &Report, json: bool) -> Result<()> {
     let p = &report.preallocated;
     writeln!(
         text,
-        "preallocated, touched as records pass: 2 rings × {} messages ({} + {} B) and the gaze queue of {} records ({} B) = {:.1} MiB; a labeller's history {:.1} KiB per user",
-        p.ring_capacity, p.inbound_bytes, p.outbound_bytes, p.align_capacity, p.item_bytes, p.rings_and_gaze_queue_mib, p.labeller_history_kib
+        "preallocated, touched as records pass: 2 rings × {} messages ({} + {} B) and {STREAMS} alignment queues of {} records ({} B) = {:.1} MiB; a labeller's history {:.1} KiB per user",
+        p.ring_capacity, p.inbound_bytes, p.outbound_bytes, p.align_capacity, p.item_bytes, p.rings_and_queues_mib, p.labeller_history_kib
     )?;
     for (name, ok) in &report.verdicts {
         writeln!(text, "{} {name}", if *ok { "PASS" } else { "FAIL" })?;
