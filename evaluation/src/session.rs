@@ -8,7 +8,7 @@
 //! not grow with the session's length. A live caller, whose users come and
 //! go, releases the labeller of each user who left
 //! ([`SessionAdapter::release_user`]); what remains per user ever seen is
-//! its index, id and name (about 200 bytes). It is pure — no threads, no I/O, no clock —
+//! its index, id and name (a few hundred bytes). It is pure — no threads, no I/O, no clock —
 //! so the live service can drive it with the same records it receives.
 
 use gazecal_engine::geometry::{angles, head_rotation, target_direction};
