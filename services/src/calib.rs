@@ -76,6 +76,9 @@ pub struct CalibStats {
     pub resume_errors: u64,
     /// Users written to the store on leaving (and freed from memory).
     pub parked: u64,
+    /// Leaving users kept in memory because the store's writer was backed
+    /// up (e.g. many users expiring at once); parked at a later flush.
+    pub parks_deferred: u64,
     /// Labels dropped because their user's calibration was not in memory.
     pub labels_unplaced: u64,
 }
@@ -96,16 +99,20 @@ pub struct Calibration {
     aligner: Aligner<Item>,
     adapter: SessionAdapter,
     /// Indexed like the adapter's users (order of first aligned frame);
-    /// `None` while parked in the store (the user left).
-    users: Vec<Option<UserCalibration>>,
+    /// `None` while parked in the store (the user left). Boxed, so that a
+    /// parked user costs a pointer here, not a calibrator (1.3 KiB).
+    users: Vec<Option<Box<UserCalibration>>>,
     /// Calibrations resumed from the store for users the adapter has not
     /// seen yet (taken when it adds them).
-    staged: HashMap<String, UserCalibration>,
+    staged: HashMap<String, Box<UserCalibration>>,
     persist: Option<Persistence>,
     /// Their names, same index.
     names: Vec<String>,
     /// Slot of each user name currently served.
     slots: HashMap<String, SlotRef>,
+    /// Users who left while the store's writer was backed up: still in
+    /// memory, parked again at the next flush unless they came back.
+    unparked: Vec<String>,
     stats: CalibStats,
     threshold: f64,
 }
@@ -127,6 +134,7 @@ impl Calibration {
             persist,
             names: Vec::new(),
             slots: HashMap::new(),
+            unparked: Vec::new(),
             stats: CalibStats::default(),
             threshold: config.vfoa_threshold_deg.to_radians(),
             config,
@@ -186,6 +194,8 @@ impl Calibration {
                 if let Ok(name) = user.as_str() {
                     self.slots.remove(name);
                     self.park(name);
+                    // Their frame history is of no use once they left.
+                    self.adapter.release_user(name);
                 }
                 Ok(())
             }
@@ -221,6 +231,7 @@ impl Calibration {
         }
         if self.persist.as_ref().is_some_and(|p| p.due(now)) {
             self.save_changed(false);
+            self.retry_parks();
             if let Some(p) = &mut self.persist {
                 p.flushed(now);
             }
@@ -265,8 +276,8 @@ impl Calibration {
     /// The calibration of `name` in memory, if any.
     fn calibration_of(&self, name: &str) -> Option<&UserCalibration> {
         match self.adapter.user(name) {
-            Some(index) => self.users.get(index)?.as_ref(),
-            None => self.staged.get(name),
+            Some(index) => self.users.get(index)?.as_deref(),
+            None => self.staged.get(name).map(Box::as_ref),
         }
     }
 
@@ -284,7 +295,7 @@ impl Calibration {
         let resumed = self.resume(name);
         match index {
             Some(i) => {
-                let cal = resumed.unwrap_or_else(|| cold_calibration(&self.config, i));
+                let cal = resumed.unwrap_or_else(|| Box::new(cold_calibration(&self.config, i)));
                 if let Some(slot) = self.users.get_mut(i) {
                     *slot = Some(cal);
                 }
@@ -298,7 +309,7 @@ impl Calibration {
     }
 
     /// `name`'s calibration from the store, if stored and readable.
-    fn resume(&mut self, name: &str) -> Option<UserCalibration> {
+    fn resume(&mut self, name: &str) -> Option<Box<UserCalibration>> {
         let persist = self.persist.as_mut()?;
         let stored = match persist.load(name) {
             Ok(stored) => stored?,
@@ -321,11 +332,11 @@ impl Calibration {
                     model = ?state.current.map(|f| f.model),
                     "resumed the stored calibration"
                 );
-                Some(UserCalibration {
+                Some(Box::new(UserCalibration {
                     calibrator,
                     generation: stored.generation,
                     dirty: false,
-                })
+                }))
             }
             Err(e) => {
                 self.stats.resume_errors += 1;
@@ -351,6 +362,18 @@ impl Calibration {
         if persist.park(stored(name, cal, |id| interner.name(id))) {
             self.users[index] = None;
             self.stats.parked += 1;
+        } else if !self.unparked.iter().any(|n| n == name) {
+            self.stats.parks_deferred += 1;
+            self.unparked.push(name.to_owned());
+        }
+    }
+
+    /// Parks the users whose parking was deferred and who have not come back.
+    fn retry_parks(&mut self) {
+        for name in std::mem::take(&mut self.unparked) {
+            if !self.slots.contains_key(&name) {
+                self.park(&name);
+            }
         }
     }
 
@@ -471,7 +494,7 @@ impl Calibration {
             publish_params(&fresh, name, *slot, out);
         }
         if let Some(entry) = self.users.get_mut(index) {
-            *entry = Some(fresh);
+            *entry = Some(Box::new(fresh));
         }
         tracing::info!(user = name, "deleted");
     }
@@ -522,8 +545,8 @@ fn publish_params(cal: &UserCalibration, name: &str, slot: SlotRef, out: &mut im
 /// The session adapter's callbacks during one record.
 struct Sink<'a> {
     config: &'a ServiceConfig,
-    users: &'a mut Vec<Option<UserCalibration>>,
-    staged: &'a mut HashMap<String, UserCalibration>,
+    users: &'a mut Vec<Option<Box<UserCalibration>>>,
+    staged: &'a mut HashMap<String, Box<UserCalibration>>,
     names: &'a mut Vec<String>,
     current: Option<(GazeFrame, SlotRef, u64)>,
     threshold: f64,
@@ -542,7 +565,8 @@ impl SessionSink for Sink<'_> {
         self.names[user] = name.to_owned();
         while self.users.len() <= user {
             let index = self.users.len();
-            self.users.push(Some(cold_calibration(self.config, index)));
+            self.users
+                .push(Some(Box::new(cold_calibration(self.config, index))));
         }
         if let Some(resumed) = self.staged.remove(name) {
             self.users[user] = Some(resumed);
