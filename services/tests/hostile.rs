@@ -13,6 +13,11 @@
 //!    normal 30 Hz (two child processes): every frame of the normal users is
 //!    served, its latency is not hurt beyond a stated bound, and the flood is
 //!    throttled to the configured rate.
+//! 3. The same with a source sending flat out (as fast as one process can,
+//!    about a million frames a second here: tens of thousands of times its
+//!    rate) that connects before the normal users' publisher — iceoryx2
+//!    serves a port's publishers in connection order, so this is the order
+//!    in which a flood could starve the others if it outran the service.
 
 mod common;
 
@@ -480,6 +485,9 @@ fn eval_online(
 
 #[test]
 fn every_bad_sample_is_counted_by_reason_and_none_reaches_the_calibration() {
+    let _one_at_a_time = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = tempfile::tempdir().unwrap();
     let recording = simulate(dir.path(), "meeting.jsonl", Scenario::Meeting4, 5, 40.0);
     let config = dir.path().join("service.toml");
@@ -630,15 +638,17 @@ fn every_bad_sample_is_counted_by_reason_and_none_reaches_the_calibration() {
 
 /// Environment variable that turns [`publisher_child`] into a publisher:
 /// `prefix users rate_hz epoch_ns start_s seconds on_s off_s` (`users`
-/// comma-separated; `off_s` 0 for a steady source).
+/// comma-separated; `off_s` 0 for a steady source; `rate_hz` 0 for flat
+/// out).
 const CHILD: &str = "GAZECAL_HOSTILE_CHILD";
 
 /// A publisher process (this test binary re-executed): sends a frame of
 /// each of `users` (back to back, as one camera's estimator does) at
 /// `rate_hz` from session time `start_s` for `seconds`, session time being
 /// seconds of `CLOCK_MONOTONIC` since `epoch_ns`, as a live estimator
-/// would — in cycles of `on_s` sending and `off_s` silent. Prints
-/// `SENT <n>` (frames per user) at the end.
+/// would — in cycles of `on_s` sending and `off_s` silent. With `rate_hz`
+/// 0 it sends as fast as it can, each frame stamped with the session time
+/// it is sent at. Prints `SENT <n>` (frames per user) at the end.
 #[test]
 #[ignore = "a child process of the flood test; does nothing unless started by it"]
 fn publisher_child() {
@@ -655,10 +665,31 @@ fn publisher_child() {
     let node = transport::node(&format!("hostile-child-{}", std::process::id())).unwrap();
     let gaze: Outlet<GazeFrame> = Outlet::open(&node, names.gaze(), &qos::GAZE);
     let ids: Vec<Id> = users.split(',').map(|u| Id::new(u).unwrap()).collect();
+    let session_now = || monotonic_ns().saturating_sub(epoch) as f64 / 1e9;
     let mut sent = 0;
-    for k in 0..(seconds * rate).round() as u64 {
-        let t = start + k as f64 / rate;
+    for k in 0.. {
+        let t = if rate > 0.0 {
+            if k >= (seconds * rate).round() as u64 {
+                break;
+            }
+            start + k as f64 / rate
+        } else {
+            let now = session_now();
+            if now >= start + seconds {
+                break;
+            }
+            if now < start {
+                std::thread::sleep(Duration::from_secs_f64(start - now));
+                continue;
+            }
+            now
+        };
         if off > 0.0 && (t - start) % (on + off) >= on {
+            if rate == 0.0 {
+                // Silent until the next "on" phase.
+                let next = start + ((t - start) / (on + off)).floor() * (on + off) + on + off;
+                std::thread::sleep(Duration::from_secs_f64((next - session_now()).max(0.0)));
+            }
             continue;
         }
         sent += 1;
@@ -732,12 +763,11 @@ fn percentile(sorted: &[u64], q: f64) -> u64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Four users at the normal 30 Hz throughout; one user flooding at 10× in
-/// cycles of 1 s on, 1 s off, so that the normal users' latency with and
-/// without the flood is measured alternately under the same machine load.
+/// Four users at the normal 30 Hz throughout; one user flooding in cycles
+/// of 1 s on, 1 s off, so that the normal users' latency with and without
+/// the flood is measured alternately under the same machine load.
 const CALM: &str = "calm1,calm2,calm3,calm4";
 const CALM_HZ: f64 = 30.0;
-const FLOOD_HZ: f64 = 300.0;
 const FLOOD_FROM: f64 = 1.5;
 const CYCLES: f64 = 4.0;
 /// Bounds on the normal users' latency beside the flood, relative to their
@@ -748,9 +778,39 @@ const CYCLES: f64 = 4.0;
 /// p99 of ~430 frames (p99 is printed, not asserted).
 const P50_RATIO: f64 = 2.0;
 const P95_RATIO: f64 = 3.0;
+/// Beside a flat-out flood: p50 at most 5× (+ 1 ms) of the same run's
+/// latency without it, p99 at most 25 ms (the normal users' publisher
+/// buffers 256 frames, ≈ 2 s of theirs: starving it would lose frames).
+const FLAT_OUT_P50_RATIO: f64 = 5.0;
+const FLAT_OUT_P99_NS: u64 = 25_000_000;
+
+/// The flood tests measure latency, and a flat-out flood takes a whole
+/// core: the tests of this file run one at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// How the flooding source sends.
+#[derive(Clone, Copy, PartialEq)]
+enum Flood {
+    /// At a steady rate, Hz.
+    At(f64),
+    /// As fast as it can, connected before the normal users' publisher.
+    FlatOut,
+}
 
 #[test]
 fn a_user_flooding_at_ten_times_its_rate_is_throttled_without_hurting_the_others() {
+    flood_run(Flood::At(300.0));
+}
+
+#[test]
+fn a_flat_out_flood_connected_first_does_not_starve_the_others() {
+    flood_run(Flood::FlatOut);
+}
+
+fn flood_run(kind: Flood) {
+    let _one_at_a_time = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let prefix = unique_prefix("flood");
     // Default configuration: 90 frames per session second and user, bursts of 30.
     let service = ServiceProcess::start(&prefix, &[], None);
@@ -758,16 +818,28 @@ fn a_user_flooding_at_ten_times_its_rate_is_throttled_without_hurting_the_others
     let mut control = ControlClient::open(&prefix).unwrap();
     let epoch = monotonic_ns() + S;
     let end_t = FLOOD_FROM + 2.0 * CYCLES + 0.5;
-    let calm = spawn_child(&prefix, CALM, CALM_HZ, epoch, 0.5, end_t - 0.5, (1.0, 0.0));
-    let flood = spawn_child(
-        &prefix,
-        "flood",
-        FLOOD_HZ,
-        epoch,
-        FLOOD_FROM,
-        2.0 * CYCLES,
-        (1.0, 1.0),
-    );
+    let spawn_calm = || spawn_child(&prefix, CALM, CALM_HZ, epoch, 0.5, end_t - 0.5, (1.0, 0.0));
+    let spawn_flood = |rate| {
+        spawn_child(
+            &prefix,
+            "flood",
+            rate,
+            epoch,
+            FLOOD_FROM,
+            2.0 * CYCLES,
+            (1.0, 1.0),
+        )
+    };
+    let (calm, flood) = match kind {
+        Flood::At(rate) => (spawn_calm(), spawn_flood(rate)),
+        Flood::FlatOut => {
+            let flood = spawn_flood(0.0);
+            // The flood's publisher connects first (the calm one starts
+            // sending 0.5 s into the session, 1 s from now).
+            std::thread::sleep(Duration::from_millis(400));
+            (spawn_calm(), flood)
+        }
+    };
 
     let mut got: Vec<(CorrectedGaze, u64)> = Vec::new();
     let started = Instant::now();
@@ -799,16 +871,26 @@ fn a_user_flooding_at_ten_times_its_rate_is_throttled_without_hurting_the_others
 
     let throttled = stats.rejected(RejectReason::Throttled);
     assert!(throttled > 0, "the flood is throttled");
-    assert_eq!(
-        flood.len() as u64 + throttled,
-        flood_sent,
-        "every flood frame is served or throttled"
-    );
+    let handled = flood.len() as u64 + throttled;
+    match kind {
+        Flood::At(_) => assert_eq!(handled, flood_sent, "every flood frame is served or throttled"),
+        // Flat out, the flood's own subscriber queue overflows: its oldest
+        // frames are dropped there (safe overflow), never another
+        // publisher's. How many depends on how much CPU the service gets.
+        Flood::FlatOut => assert!(
+            handled <= flood_sent,
+            "{handled} of {flood_sent} flood frames handled"
+        ),
+    }
     let others: u64 = stats.rejects.iter().sum::<u64>() - throttled;
     assert_eq!(others, 0, "nothing else refused: {:?}", stats.rejects);
     // per cycle: 30 at once (the bucket refills during the silence), then
     // 90 per second of session time
-    let allowed = CYCLES * (30.0 + 90.0 * (1.0 - 1.0 / FLOOD_HZ));
+    let period = match kind {
+        Flood::At(rate) => 1.0 / rate,
+        Flood::FlatOut => 0.0,
+    };
+    let allowed = CYCLES * (30.0 + 90.0 * (1.0 - period));
     assert!(
         (flood.len() as f64) <= allowed + 2.0 && (flood.len() as f64) >= allowed - 10.0,
         "{} flood frames served, {allowed} allowed",
@@ -837,9 +919,17 @@ fn a_user_flooding_at_ten_times_its_rate_is_throttled_without_hurting_the_others
     let q = |v: &[u64]| [0.5, 0.95, 0.99].map(|p| percentile(v, p));
     let ([a50, a95, a99], [b50, b95, b99]) = (q(&off), q(&on));
     let us = |ns: u64| ns as f64 / 1e3;
+    let flood_rate = match kind {
+        Flood::At(rate) => format!("{rate} Hz"),
+        Flood::FlatOut => format!(
+            "flat out, {:.0} frames/s, {:.0} % read by the service",
+            flood_sent as f64 / CYCLES,
+            100.0 * handled as f64 / flood_sent as f64
+        ),
+    };
     println!(
         "normal users' latency: flood off p50 {:.1} µs p95 {:.1} µs p99 {:.1} µs ({} frames); \
-         flood on (10×) p50 {:.1} µs p95 {:.1} µs p99 {:.1} µs ({} frames); flood: {} sent, {} \
+         flood on ({flood_rate}) p50 {:.1} µs p95 {:.1} µs p99 {:.1} µs ({} frames); flood: {} sent, {} \
          served, {throttled} throttled",
         us(a50),
         us(a95),
@@ -852,12 +942,27 @@ fn a_user_flooding_at_ten_times_its_rate_is_throttled_without_hurting_the_others
         flood_sent,
         flood.len()
     );
-    assert!(
-        b50 as f64 <= P50_RATIO * a50 as f64 + 200_000.0,
-        "p50 {b50} ns with the flood vs {a50} ns without"
-    );
-    assert!(
-        b95 as f64 <= P95_RATIO * a95 as f64 + 1_000_000.0,
-        "p95 {b95} ns with the flood vs {a95} ns without"
-    );
+    match kind {
+        Flood::At(_) => {
+            assert!(
+                b50 as f64 <= P50_RATIO * a50 as f64 + 200_000.0,
+                "p50 {b50} ns with the flood vs {a50} ns without"
+            );
+            assert!(
+                b95 as f64 <= P95_RATIO * a95 as f64 + 1_000_000.0,
+                "p95 {b95} ns with the flood vs {a95} ns without"
+            );
+        }
+        // A flat-out flood takes one of the machine's two cores, so the
+        // others' latency rises (measured: p50 1.9–2.8×, p95 up to 3.5 ms);
+        // what must hold is that they are not starved: served, in
+        // milliseconds, not after their publisher's queue overflowed.
+        Flood::FlatOut => {
+            assert!(
+                b50 as f64 <= FLAT_OUT_P50_RATIO * a50 as f64 + 1_000_000.0,
+                "p50 {b50} ns with the flood vs {a50} ns without"
+            );
+            assert!(b99 <= FLAT_OUT_P99_NS, "p99 {b99} ns with the flood");
+        }
+    }
 }
