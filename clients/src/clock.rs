@@ -34,6 +34,15 @@ impl Pacer {
         self.start_ns.saturating_add(offset as u64)
     }
 
+    /// The session time at `CLOCK_MONOTONIC` instant `now_ns` (`t0` before the start; `t0`
+    /// throughout when unpaced).
+    pub fn session_time(&self, now_ns: u64) -> f64 {
+        if self.is_unpaced() {
+            return self.t0;
+        }
+        self.t0 + now_ns.saturating_sub(self.start_ns) as f64 / 1e9 * self.speed
+    }
+
     /// How long to wait from now until session time `t` is due (zero if it is due already).
     pub fn wait_for(&self, t: f64) -> Duration {
         Duration::from_nanos(self.due_ns(t).saturating_sub(monotonic_ns()))
@@ -58,6 +67,8 @@ mod tests {
         assert_eq!(p.due_ns(10.0), 1_000);
         assert_eq!(p.due_ns(12.0), 1_000 + 1_000_000_000);
         assert_eq!(p.due_ns(5.0), 1_000, "times before t0 are due at the start");
+        assert_eq!(p.session_time(1_000 + 1_000_000_000), 12.0);
+        assert_eq!(p.session_time(0), 10.0, "before the start");
         let fast = Pacer::new(7, 0.0, 0.0);
         assert!(fast.is_unpaced());
         assert_eq!(fast.due_ns(1e6), 7);

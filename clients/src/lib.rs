@@ -29,4 +29,5 @@ pub mod convert;
 pub mod outlet;
 pub mod publisher;
 pub mod replay;
+pub mod speakers;
 pub mod transport;

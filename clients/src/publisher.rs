@@ -26,6 +26,7 @@ use tracing::{info, warn};
 use crate::clock::{monotonic_ns, Pacer};
 use crate::convert::{to_payload, Outgoing};
 use crate::outlet::{Flow, Outlet};
+use crate::speakers::SpeakerRepeat;
 use crate::transport::{self, IpcNode};
 
 /// Which streams a publisher process sends (on a command line: `estimator`, `scene`, `context`).
@@ -137,6 +138,12 @@ pub struct PublisherArgs {
     /// on with the present, as a restarted sensor would (paced replays only).
     #[arg(long, value_name = "MS")]
     pub skip_late_ms: Option<u64>,
+
+    /// Context publisher: while someone speaks, send "still speaking" every MS, so that a
+    /// service started or restarted mid-turn learns who speaks within MS instead of at the
+    /// next change (a service that knows ignores it). 0: never. Paced replays only.
+    #[arg(long, default_value_t = 1000, value_name = "MS")]
+    pub repeat_speakers_ms: u64,
 }
 
 /// What a publisher process did.
@@ -150,6 +157,8 @@ pub struct Summary {
     pub ignored: u64,
     /// Own records skipped because they were already late (`--skip-late-ms`).
     pub skipped_late: u64,
+    /// "Still speaking" repeats sent (`--repeat-speakers-ms`).
+    pub repeated: u64,
 }
 
 struct Outlets {
@@ -342,6 +351,11 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
 
     let mut summary = Summary::default();
     let mut sequence = 0u64;
+    let repeat_ns = match (role, pacer.is_unpaced()) {
+        (Role::Context, false) => args.repeat_speakers_ms.saturating_mul(1_000_000),
+        _ => 0,
+    };
+    let mut speakers = SpeakerRepeat::new(repeat_ns);
     // Watermarks: the file is in time order, so once a record at a later
     // time is read, every record of the earlier times has been read — and
     // this process's own have been sent. Before each own record (which may
@@ -364,26 +378,29 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         };
         match payload {
             Ok(None) => summary.ignored += 1,
-            Ok(Some(payload)) if is_late(&pacer, payload.t(), args.skip_late_ms) => summary.skipped_late += 1,
+            Ok(Some(payload)) if is_late(&pacer, payload.t(), args.skip_late_ms) => {
+                // Who speaks is the recording's state, sent or not.
+                if let Outgoing::Speech(event) = &payload {
+                    speakers.observe(event);
+                }
+                summary.skipped_late += 1;
+            }
             Ok(Some(payload)) => {
                 if let Some(t) = complete.filter(|t| marked.is_none_or(|m| *t > m)) {
                     outlets.mark(&node, t)?;
                     marked = Some(t);
                 }
-                // While waiting for the record's time, repeat the watermark
-                // as a heartbeat: a silent stream stays known to be alive
-                // (and complete up to its mark), so the service keeps
-                // waiting for its next record instead of giving up on it
-                // after its alignment lag.
-                loop {
-                    let wait = pacer.wait_for(payload.t());
-                    if wait.is_zero() {
-                        break;
-                    }
-                    node.wait(wait.min(HEARTBEAT)).context("interrupted")?;
-                    if let (true, Some(t)) = (wait > HEARTBEAT, marked) {
-                        outlets.mark(&node, t)?;
-                    }
+                let mut waiting = Waiting {
+                    node: &node,
+                    pacer: &pacer,
+                    outlets: &mut outlets,
+                    speakers: &mut speakers,
+                    sequence: &mut sequence,
+                    summary: &mut summary,
+                };
+                waiting.until(payload.t(), marked)?;
+                if let Outgoing::Speech(event) = &payload {
+                    speakers.observe(event);
                 }
                 if outlets.send(&node, payload, &mut sequence)? {
                     summary.sent += 1;
@@ -401,6 +418,19 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
 
     if current > f64::NEG_INFINITY {
         outlets.mark(&node, current)?;
+        // Whoever still speaks at the end of the file speaks until its last
+        // instant: their repeats go on until then.
+        if !speakers.speakers().is_empty() {
+            let mut waiting = Waiting {
+                node: &node,
+                pacer: &pacer,
+                outlets: &mut outlets,
+                speakers: &mut speakers,
+                sequence: &mut sequence,
+                summary: &mut summary,
+            };
+            waiting.until(current, Some(current))?;
+        }
     }
     outlets.wait_until_read(&node, Duration::from_millis(args.stall_timeout_ms))?;
     if args.end_linger_ms > 0 {
@@ -414,9 +444,59 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         invalid = summary.invalid,
         ignored = summary.ignored,
         skipped_late = summary.skipped_late,
+        repeated_speakers = summary.repeated,
         "replay done"
     );
     Ok(summary)
+}
+
+/// A publisher waiting for session time to come, with what it sends meanwhile.
+struct Waiting<'a> {
+    node: &'a IpcNode,
+    pacer: &'a Pacer,
+    outlets: &'a mut Outlets,
+    speakers: &'a mut SpeakerRepeat,
+    sequence: &'a mut u64,
+    summary: &'a mut Summary,
+}
+
+impl Waiting<'_> {
+    /// Waits until session time `t` is due, this process's streams marked
+    /// complete up to `marked`. Meanwhile it repeats the watermark as a
+    /// heartbeat — a silent stream stays known to be alive (and complete up
+    /// to its mark), so the service keeps waiting for its next record instead
+    /// of giving up on it after its alignment lag — and repeats who speaks
+    /// when that is due ([`SpeakerRepeat`]).
+    fn until(&mut self, t: f64, marked: Option<f64>) -> Result<()> {
+        loop {
+            let wait = self.pacer.wait_for(t);
+            // Repeats are stamped with the present, but after what this
+            // stream has marked complete (marks run ahead: the file says
+            // nothing of ours comes before the next record) and not after
+            // `t`, so the stream stays in time order and true to its marks.
+            let now = monotonic_ns();
+            let stamp = self
+                .pacer
+                .session_time(now)
+                .max(marked.map_or(f64::NEG_INFINITY, f64::next_up))
+                .min(t);
+            for event in self.speakers.due(now, stamp) {
+                if self
+                    .outlets
+                    .send(self.node, Outgoing::Speech(event), self.sequence)?
+                {
+                    self.summary.repeated += 1;
+                }
+            }
+            if wait.is_zero() {
+                return Ok(());
+            }
+            self.node.wait(wait.min(HEARTBEAT)).context("interrupted")?;
+            if let (true, Some(m)) = (wait > HEARTBEAT, marked) {
+                self.outlets.mark(self.node, m)?;
+            }
+        }
+    }
 }
 
 /// True when session time `t` was due more than `skip_late_ms` ago (never without the option or

@@ -390,3 +390,115 @@ fn replay_api_starts_all_three_and_waits_for_them() {
         "{err}"
     );
 }
+
+#[test]
+fn the_context_publisher_repeats_who_speaks_while_they_speak() {
+    let prefix = unique_prefix("repeat");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("session.jsonl");
+    let records = session(&[]);
+    write_recording(&path, &records);
+    const INTERVAL_S: f64 = 0.3;
+    {
+        let node = transport::node("test-repeat").unwrap();
+        let names = ServiceNames::new(&prefix).unwrap();
+        let speech = subscriber::<SpeechEvent>(&node, names.speech(), &qos::SPEECH);
+        let actions = subscriber::<ActionEvent>(&node, names.actions(), &qos::ACTIONS);
+        let args = [
+            "--speed",
+            "1",
+            "--wait-subscribers",
+            "1",
+            "--repeat-speakers-ms",
+            "300",
+        ];
+        let context = spawn(CONTEXT, &path, &prefix, &args);
+        // Read while it runs (an exited publisher's unread samples vanish),
+        // until 1.5 s without a sample (speech is never silent longer than
+        // 1 s; its last event is 2 s before the end of the session).
+        let (mut got_speech, mut got_actions) = (Vec::new(), Vec::new());
+        let mut last = Instant::now();
+        while last.elapsed() < Duration::from_millis(1500) {
+            let mut any = false;
+            while let Some(s) = speech.receive().unwrap() {
+                got_speech.push((*s, Instant::now()));
+                any = true;
+            }
+            while let Some(a) = actions.receive().unwrap() {
+                got_actions.push((*a, Instant::now()));
+                any = true;
+            }
+            if any {
+                last = Instant::now();
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let log = finish(context, LONG);
+
+        // Without the repeats, the recording's own events, exactly.
+        let mut own = Vec::new();
+        let mut repeats = Vec::new();
+        for (event, at) in &got_speech {
+            if event.speaking == SpeechEvent::STILL_SPEAKING {
+                repeats.push((event.t, *at));
+            } else {
+                own.push((*event, *at));
+            }
+        }
+        check_context(&records, &own, &got_actions);
+        assert!(
+            got_speech.windows(2).all(|w| w[0].0.t <= w[1].0.t),
+            "the stream stays in time order"
+        );
+
+        // Within each turn (speed 1: session time is wall time), no gap
+        // between the start, the repeats and the stop arriving longer than
+        // the interval plus 0.1 s of slack; the repeats are stamped within
+        // the turn.
+        for (start, stop) in [(20, 60), (90, 120)].map(|(a, b)| (a as f64 * DT, b as f64 * DT)) {
+            let arrival = |t: f64, speaking: u8| {
+                own.iter()
+                    .find(|(e, _)| e.t == t && e.speaking == speaking)
+                    .map(|(_, at)| *at)
+                    .unwrap()
+            };
+            let inside: Vec<_> = repeats.iter().filter(|(t, _)| *t > start && *t <= stop).collect();
+            let mut times = vec![arrival(start, 1)];
+            times.extend(inside.iter().map(|(_, at)| *at));
+            times.push(arrival(stop, 0));
+            let longest = times.windows(2).map(|w| w[1] - w[0]).max().unwrap();
+            assert!(
+                longest <= Duration::from_secs_f64(INTERVAL_S + 0.1),
+                "turn {start:.2}–{stop:.2} s: repeats stamped {:?}, a gap of {longest:?}",
+                inside.iter().map(|(t, _)| t).collect::<Vec<_>>()
+            );
+        }
+        let turns = [(20.0 * DT, 60.0 * DT), (90.0 * DT, 120.0 * DT)];
+        assert!(
+            repeats
+                .iter()
+                .all(|(t, _)| turns.iter().any(|(start, stop)| t > start && t <= stop)),
+            "repeats only while someone speaks: {repeats:?}"
+        );
+        let plain = strip_ansi(&log);
+        assert!(
+            plain.contains(&format!("repeated_speakers={}", repeats.len())),
+            "{plain}"
+        );
+    }
+    assert_no_services(&prefix);
+}
+
+/// `text` without its terminal colour codes (`ESC [ … m`).
+fn strip_ansi(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            chars.by_ref().find(|c| *c == 'm');
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}

@@ -216,6 +216,18 @@ impl SessionAdapter {
         &self.scene
     }
 
+    /// Marks `name` as speaking if they were not, and says whether that
+    /// changed anything: for a live service that learns who speaks from a
+    /// repeat (it started after the turn began) rather than from the start.
+    pub fn ensure_speaking(&mut self, name: &str) -> bool {
+        let id = self.interner.intern(name);
+        if self.scene.speaking().speakers().contains(&id) {
+            return false;
+        }
+        self.scene.set_speaking(id, true);
+        true
+    }
+
     /// Number of users seen so far.
     pub fn user_count(&self) -> usize {
         self.users.len()

@@ -196,7 +196,7 @@ fn target_update(u: &TargetUpdate) {
 }
 
 fn speech_event(s: &SpeechEvent) {
-    assert!(time_ok(s.t) && id_ok(&s.id) && s.speaking <= 1 && s.reserved == [0; 7]);
+    assert!(time_ok(s.t) && id_ok(&s.id) && s.speaking <= 2 && s.reserved == [0; 7]);
     match speech_record(s) {
         Ok(record) => accept_record(&record, &[]),
         Err(e) => panic!("a valid speech event does not convert: {e}"),

@@ -568,15 +568,18 @@ impl TargetUpdate {
 }
 
 payload! {
-    /// A change of speaking status (the recording's `speech` record); service
-    /// `<prefix>/v1/speech`. 48 bytes.
+    /// A change of speaking status (the recording's `speech` record), or a
+    /// repeat of who still speaks; service `<prefix>/v1/speech`. 48 bytes.
     type_name = "gazecal::SpeechEventV1";
     pub struct SpeechEvent {
         /// Session time in seconds.
         pub t: f64,
         /// Person id (required).
         pub id: Id,
-        /// 1 = started speaking, 0 = stopped.
+        /// 1 = started speaking, 0 = stopped, 2 = still speaking: a repeat the
+        /// context publisher sends while a person speaks, so that a service
+        /// started or restarted mid-turn learns who speaks (one that knows
+        /// ignores it; it is not a recording's record).
         pub speaking: u8,
         /// Padding; must be zero.
         pub reserved: [u8; 7],
@@ -585,11 +588,16 @@ payload! {
 const _: () = assert!(size_of::<SpeechEvent>() == 48);
 
 impl SpeechEvent {
-    /// Checks `t`, `id`, `speaking` ∈ {0, 1} and zero padding.
+    /// `speaking` of a repeat: the person still speaks.
+    pub const STILL_SPEAKING: u8 = 2;
+
+    /// Checks `t`, `id`, `speaking` ∈ {0, 1, 2} and zero padding.
     pub fn validate(&self) -> Result<(), PayloadError> {
         time("t", self.t)?;
         required_id(Field::new("id"), &self.id)?;
-        boolean("speaking", self.speaking.into())?;
+        if self.speaking != Self::STILL_SPEAKING {
+            boolean("speaking", self.speaking.into())?;
+        }
         let pad = self
             .reserved
             .iter()

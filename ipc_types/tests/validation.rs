@@ -408,11 +408,17 @@ fn speech_event() {
     };
     s.validate().unwrap();
     SpeechEvent { speaking: 0, ..s }.validate().unwrap();
+    SpeechEvent {
+        speaking: SpeechEvent::STILL_SPEAKING,
+        ..s
+    }
+    .validate()
+    .unwrap();
     refused(SpeechEvent { t: f64::NAN, ..s }, "t");
     refused(SpeechEvent { id: Id::EMPTY, ..s }, "id");
     assert_eq!(
-        refused(SpeechEvent { speaking: 2, ..s }, "speaking"),
-        "speaking: unknown code 2"
+        refused(SpeechEvent { speaking: 3, ..s }, "speaking"),
+        "speaking: unknown code 3"
     );
     let mut r = [0; 7];
     r[6] = 1;

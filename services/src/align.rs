@@ -117,6 +117,11 @@ impl<T: Timed> Aligner<T> {
         }
     }
 
+    /// True when a record of `stream` waiting for release satisfies `test`.
+    pub fn any_pending(&self, stream: Stream, test: impl Fn(&T) -> bool) -> bool {
+        self.queues[stream as usize].records.iter().any(test)
+    }
+
     /// Queues a record that arrived at wall time `now`.
     pub fn push(&mut self, stream: Stream, record: T, now: f64) -> Result<(), AlignError> {
         let capacity = self.capacity;

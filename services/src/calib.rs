@@ -81,6 +81,10 @@ pub struct CalibStats {
     pub parks_deferred: u64,
     /// Labels dropped because their user's calibration was not in memory.
     pub labels_unplaced: u64,
+    /// Speakers learned from a repeat (`SpeechEvent::STILL_SPEAKING`): the
+    /// turn had begun before this service heard its start (e.g. it was
+    /// restarted).
+    pub speakers_learned: u64,
 }
 
 /// One user's calibration.
@@ -164,6 +168,10 @@ impl Calibration {
                 .aligner
                 .push(Stream::Gaze, Item::Frame(frame, slot, receive_ns), now),
             Inbound::Target(u) => self.aligner.push(Stream::Targets, Item::Target(u), now),
+            Inbound::Speech(s) if s.speaking == SpeechEvent::STILL_SPEAKING => {
+                self.still_speaking(&s);
+                Ok(())
+            }
             Inbound::Speech(s) => self.aligner.push(Stream::Speech, Item::Speech(s), now),
             Inbound::Action(a) => self.aligner.push(Stream::Actions, Item::Action(a), now),
             Inbound::Watermark(mark) => {
@@ -278,6 +286,22 @@ impl Calibration {
         match self.adapter.user(name) {
             Some(index) => self.users.get(index)?.as_deref(),
             None => self.staged.get(name).map(Box::as_ref),
+        }
+    }
+
+    /// A repeat of who speaks: applied at once, outside alignment, and only
+    /// if this service does not know (so an uninterrupted run labels
+    /// exactly as without repeats) — unless the start of that turn still
+    /// waits in alignment, where it will be applied in order.
+    fn still_speaking(&mut self, event: &SpeechEvent) {
+        let Ok(name) = event.id.as_str() else { return };
+        let start_pending = self.aligner.any_pending(
+            Stream::Speech,
+            |item| matches!(item, Item::Speech(s) if s.id == event.id),
+        );
+        if !start_pending && self.adapter.ensure_speaking(name) {
+            self.stats.speakers_learned += 1;
+            tracing::info!(speaker = name, t = event.t, "learned who speaks from a repeat");
         }
     }
 

@@ -325,7 +325,7 @@ impl Hostile {
         for (e, reason) in [
             (
                 SpeechEvent {
-                    speaking: 2,
+                    speaking: 3,
                     ..speech
                 },
                 Malformed,

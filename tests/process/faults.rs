@@ -9,6 +9,9 @@
 //!   error against the truth within 1° of the uninterrupted run's;
 //! - each publisher killed mid-stream and restarted: the service and the other streams carry
 //!   on, the restarted stream is served again, and no user loses their calibration.
+//! - a service started (or restarted) in the middle of a turn learns who speaks from the
+//!   context publisher's repeats within their interval, where without them it would label
+//!   nobody until the turn ends;
 //! - a consumer process frozen with SIGSTOP (subscribed, never reading): the service and a
 //!   reading consumer carry on, every frame delivered (bounded buffers, oldest dropped for the
 //!   frozen one).
@@ -607,6 +610,139 @@ fn a_returning_user_resumes_from_the_stored_model() {
         assert!(
             back.last().unwrap().generation > *generation,
             "{user} keeps learning after the return"
+        );
+    }
+}
+
+/// A conversation the service joins late: "anna" speaks from t = 0.2 s to the end (`seconds`),
+/// "ben" and "carl" look at her with a known bias (4° yaw, −2° pitch) at 30 Hz; the three are
+/// person targets, re-sent every 0.1 s.
+fn long_turn(path: &Path, seconds: f64) {
+    use gazecal_engine::geometry::target_direction;
+    use gazecal_recording::{Header, Record, RecordingWriter, TargetKind};
+    use nalgebra::{Point3, UnitQuaternion};
+    let people = [
+        ("anna", [0.0, 1.2, 2.0]),
+        ("ben", [-0.6, 1.2, 0.0]),
+        ("carl", [0.6, 1.2, 0.0]),
+    ];
+    let mut w = RecordingWriter::create(path).unwrap();
+    w.write_header(&Header::new("long-turn")).unwrap();
+    let frames = (seconds * 30.0) as usize;
+    for k in 0..frames {
+        let t = k as f64 / 30.0;
+        if k % 3 == 0 {
+            for (id, pos) in people {
+                w.write(&Record::Target {
+                    t,
+                    id: id.into(),
+                    kind: TargetKind::Person,
+                    pos,
+                })
+                .unwrap();
+            }
+        }
+        if k == 6 {
+            w.write(&Record::Speech {
+                t,
+                id: "anna".into(),
+                speaking: true,
+            })
+            .unwrap();
+        }
+        for (user, eye) in &people[1..] {
+            let to_anna = target_direction(
+                &Point3::from(*eye),
+                &UnitQuaternion::identity(),
+                &Point3::from(people[0].1),
+            )
+            .unwrap();
+            let wobble = 0.02 * (k as f64 * 0.7).sin();
+            w.write(&Record::Gaze {
+                t,
+                user: (*user).into(),
+                eye: *eye,
+                head_rot: [1.0, 0.0, 0.0, 0.0],
+                gaze: [
+                    to_anna.x + 4f64.to_radians() + wobble,
+                    to_anna.y - 2f64.to_radians() - wobble,
+                ],
+                head: [0.0, 0.0],
+                blink: false,
+            })
+            .unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+/// Calibration samples of each listener the service serves now (control op `ListUsers`).
+fn sample_counts(prefix: &str) -> HashMap<String, u32> {
+    let mut control = gazecal_clients::control::ControlClient::connect(prefix)
+        .unwrap()
+        .expect("the service's control API");
+    let r = control
+        .ask(
+            gazecal_ipc_types::ControlRequest::new(gazecal_ipc_types::ControlOp::ListUsers),
+            Duration::from_secs(5),
+        )
+        .unwrap();
+    (0..r.count as usize)
+        .map(|i| (r.users[i].to_string(), r.sample_counts[i]))
+        .collect()
+}
+
+#[test]
+fn a_service_started_mid_turn_learns_who_speaks_from_the_repeats() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("long-turn.jsonl");
+    const SESSION: f64 = 9.0;
+    /// The service starts this long after the turn began, and is asked this long after.
+    const LATE_S: f64 = 2.0;
+    const ASK_AFTER_S: f64 = 3.0;
+    long_turn(&recording, SESSION);
+    let mut counts = Vec::new();
+    for repeat_ms in ["1000", "0"] {
+        let prefix = unique_prefix(&format!("midturn{repeat_ms}"));
+        let start = gazecal_clients::clock::monotonic_ns() + 300_000_000;
+        let mut publishers: Vec<Guard> = ROLES
+            .iter()
+            .map(|role| {
+                let child = Command::new(BIN)
+                    .args(["--log", "warn", "publish", "--role", role, "--recording"])
+                    .arg(&recording)
+                    .args(["--prefix", &prefix, "--speed", "1"])
+                    .args(["--start-at-ns", &start.to_string()])
+                    .args(["--repeat-speakers-ms", repeat_ms])
+                    .spawn()
+                    .unwrap();
+                Guard(child)
+            })
+            .collect();
+        // The start of the turn (t = 0.2 s) is sent before anyone listens.
+        std::thread::sleep(Duration::from_secs_f64(0.3 + 0.2 + LATE_S));
+        let store = dir.path().join(format!("store-{repeat_ms}.sqlite"));
+        let (mut service, _) = serve(&prefix, &store, None);
+        std::thread::sleep(Duration::from_secs_f64(ASK_AFTER_S));
+        let now = sample_counts(&prefix);
+        wait_all(&mut publishers);
+        assert!(service.interrupt_and_wait().success());
+        counts.push(now);
+    }
+    let (with, without) = (&counts[0], &counts[1]);
+    println!("samples {ASK_AFTER_S} s after a start {LATE_S} s into the turn: with repeats {with:?}, without {without:?}");
+    for listener in ["ben", "carl"] {
+        // Calibrated (a refit on at least nmin = 10 labels) within 3 s; 41
+        // labels each when measured.
+        assert!(
+            with.get(listener).copied().unwrap_or(0) >= 10,
+            "{listener} labelled by the conversation prior with repeats: {with:?}"
+        );
+        assert_eq!(
+            without.get(listener).copied().unwrap_or(0),
+            0,
+            "without repeats nobody is known to speak until the turn ends: {without:?}"
         );
     }
 }
