@@ -1,13 +1,16 @@
 //! Wall time of `gazecal eval` on a 10-minute four-person meeting (4 users ×
 //! 18 000 frames): every row offline, and online with N_max = 1000 and a
-//! refit every second of session time. Prints the median of a few runs.
+//! refit every second of session time; and of its reading step alone (the
+//! recording reader, then the reader with the session adapter). Prints the
+//! median of a few runs.
 //!
 //! `cargo bench -p gazecal-benches --bench eval` (`-- --quick` for one run
 //! of each).
 
 use gazecal_engine::RefitPolicy;
+use gazecal_eval::data::collect_recording;
 use gazecal_eval::{evaluate, EvalConfig, Mode, NoProgress};
-use gazecal_recording::RecordingWriter;
+use gazecal_recording::{RecordingReader, RecordingWriter};
 use gazecal_simulator::{header, simulate, Scenario};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -42,6 +45,30 @@ fn time(name: &str, runs: usize, path: &PathBuf, config: &EvalConfig) {
     );
 }
 
+/// Times `step` `runs` times; prints the median, the extremes and what the
+/// last run returned.
+fn time_step(name: &str, runs: usize, mut step: impl FnMut() -> Result<String, String>) {
+    let mut walls = Vec::new();
+    let mut last = String::new();
+    for _ in 0..runs {
+        let started = Instant::now();
+        last = match step() {
+            Ok(what) => what,
+            Err(e) => {
+                eprintln!("{name}: {e}");
+                std::process::exit(1);
+            }
+        };
+        walls.push(started.elapsed().as_secs_f64());
+    }
+    println!(
+        "{name:<40} median {:>7.3} s over {runs} runs (min {:.3}, max {:.3}); {last}",
+        median(walls.clone()),
+        walls.iter().copied().fold(f64::INFINITY, f64::min),
+        walls.iter().copied().fold(0.0, f64::max),
+    );
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let dir = match tempfile::tempdir() {
@@ -68,6 +95,21 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
     let runs = if quick { 1 } else { 5 };
+    time_step("read: records only", runs, || {
+        let reader = RecordingReader::open(&path).map_err(|e| e.to_string())?;
+        let mut count = 0u64;
+        for record in reader {
+            record.map_err(|e| e.to_string())?;
+            count += 1;
+        }
+        Ok(format!("{count} records"))
+    });
+    time_step("read: records and session adapter", runs, || {
+        let defaults = EvalConfig::default();
+        let users = collect_recording(&path, defaults.fps, defaults.labels, 0).map_err(|e| e.to_string())?;
+        let labels: usize = users.iter().map(|u| u.weak.len()).sum();
+        Ok(format!("{} users, {labels} weak labels", users.len()))
+    });
     let offline = EvalConfig::default();
     time("eval offline, all rows", runs, &path, &offline);
     let online = EvalConfig {
