@@ -7,6 +7,11 @@ use gazecal_recording::idiap::open_idiap_records;
 use gazecal_recording::{Record, RecordingReader};
 use std::path::Path;
 
+/// Lines a session recording is read ahead and parsed in parallel by
+/// (≈ 1 MB of text): parsing is most of the cost of reading, and the other
+/// core is idle while one recording is read.
+pub const PARSE_AHEAD_LINES: usize = 4096;
+
 /// A stream of validated records; the first error ends it.
 pub type RecordStream = Box<dyn Iterator<Item = Result<Record, EvalError>> + Send>;
 
@@ -32,7 +37,7 @@ pub fn detect_format(path: &Path) -> InputFormat {
 pub fn open_records(path: &Path, fps: f64) -> Result<RecordStream, EvalError> {
     match detect_format(path) {
         InputFormat::Session => {
-            let reader = RecordingReader::open(path)?;
+            let reader = RecordingReader::open(path)?.parse_ahead(PARSE_AHEAD_LINES);
             Ok(Box::new(reader.map(|r| r.map_err(EvalError::from))))
         }
         InputFormat::IdiapTxt => {

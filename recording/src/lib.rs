@@ -24,10 +24,13 @@
 mod error;
 pub mod idiap;
 mod io;
+mod line;
 mod merge;
 mod parse;
 mod reader;
 mod record;
+#[cfg(test)]
+mod reference;
 mod validate;
 mod writer;
 

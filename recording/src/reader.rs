@@ -1,18 +1,25 @@
 //! The streaming session-recording reader.
 
+use std::collections::VecDeque;
 use std::io::BufRead;
 use std::path::Path;
 
+use rayon::prelude::*;
 use serde_json::Value;
 
 use crate::error::{Problem, ReadError};
 use crate::io::{display_name, open_source, read_line, Source};
+use crate::line::{self, LineFailure};
 use crate::parse;
 use crate::record::{Header, Record};
 use crate::validate::{Failure, Validator};
 
 /// A parsed line: its `type` and the whole object.
 type TypedObject = (String, serde_json::Map<String, Value>);
+
+/// One record line parsed on its own: a record, `None` for an unknown type,
+/// or what is wrong with the line.
+type Parsed = Result<Option<Record>, LineFailure>;
 
 /// Reads a recording line by line: the header when constructed, then one
 /// validated [`Record`] per iteration.
@@ -23,14 +30,37 @@ type TypedObject = (String, serde_json::Map<String, Value>);
 /// fields are ignored. The first error ends the iteration: after yielding an
 /// `Err`, the iterator yields `None`, since nothing after a broken line can be
 /// trusted.
+///
+/// For bulk reading, [`parse_ahead`](Self::parse_ahead) makes the reader
+/// parse blocks of lines on all cores; records, errors and line numbers stay
+/// exactly those of the line-by-line reading.
 pub struct RecordingReader<R> {
     source: R,
     name: String,
+    /// The line of the latest record or error returned (or of the header).
     line: u64,
     buf: Vec<u8>,
     header: Header,
     validator: Validator,
     done: bool,
+    ahead: Ahead,
+}
+
+/// Lines read from the source and parsed, waiting to be validated in order.
+#[derive(Default)]
+struct Ahead {
+    /// Lines per block; 0 or 1 reads line by line.
+    lines: usize,
+    /// The text of the block's lines, one after the other.
+    text: Vec<u8>,
+    /// Where each line of `text` ends.
+    ends: Vec<usize>,
+    /// The lines parsed, in order.
+    parsed: VecDeque<Parsed>,
+    /// A read error met after the lines in `parsed`, with its line number.
+    failed: Option<(u64, std::io::Error)>,
+    /// Lines read from the source so far, header included.
+    lines_read: u64,
 }
 
 impl RecordingReader<Source> {
@@ -58,9 +88,23 @@ impl<R: BufRead> RecordingReader<R> {
             header: Header::default(),
             validator: Validator::default(),
             done: false,
+            ahead: Ahead::default(),
         };
         reader.header = reader.read_header()?;
+        reader.ahead.lines_read = reader.line;
         Ok(reader)
+    }
+
+    /// Reads `lines` lines ahead of the caller and parses them in parallel
+    /// (on rayon's pool), checking them in order afterwards: for bulk reading,
+    /// where parsing is the bottleneck. Memory grows by `lines` lines and
+    /// records; the iterator yields exactly what line-by-line reading does
+    /// (records, the first error, [`line`](Self::line) after each item). A
+    /// value of 0 or 1 reads line by line, the default, which suits readers
+    /// that wait between records (a paced replay).
+    pub fn parse_ahead(mut self, lines: usize) -> Self {
+        self.ahead.lines = lines;
+        self
     }
 
     /// The header read on construction.
@@ -73,7 +117,9 @@ impl<R: BufRead> RecordingReader<R> {
         &self.name
     }
 
-    /// The number of the last line read (1-based; 1 after the header).
+    /// The number of the line of the latest record or error returned
+    /// (1-based; 1 after the header; a skipped line of unknown type counts
+    /// once a later record is returned).
     pub fn line(&self) -> u64 {
         self.line
     }
@@ -86,29 +132,16 @@ impl<R: BufRead> RecordingReader<R> {
         self.error(Some(field), problem)
     }
 
-    /// Reads the next line as a JSON object and its `type`; `Ok(None)` at
-    /// the end of the input.
+    /// Reads the next line as a JSON object and its `type` (the header line:
+    /// its unknown fields are kept, so it is read into a `Value`); `Ok(None)`
+    /// at the end of the input.
     fn next_object(&mut self) -> Result<Option<TypedObject>, ReadError> {
-        let more = read_line(&mut self.source, &mut self.buf)
-            .map_err(|e| ReadError::new(&self.name, self.line + 1, None, Problem::Io(e)))?;
-        if !more {
+        let Some(text) = next_text(&mut self.source, &mut self.buf, &self.name, &mut self.line)? else {
             return Ok(None);
-        }
-        self.line += 1;
-        let text = std::str::from_utf8(&self.buf).map_err(|_| self.error(None, Problem::NotUtf8))?;
-        if text.trim().is_empty() {
-            return Err(self.error(None, Problem::BlankLine));
-        }
+        };
         let value: Value = serde_json::from_str(text).map_err(|e| {
-            let column = e.column();
-            let message = e.to_string();
-            let message = match message.rfind(" at line ") {
-                Some(cut) => &message[..cut],
-                None => &message,
-            };
-            let truncated = if e.is_eof() { "truncated line: " } else { "" };
-            let problem = Problem::Syntax(format!("{truncated}{message} at column {column}"));
-            self.error(parse::field_at(text, column), problem)
+            let (field, problem) = line::syntax_failure(text, &e);
+            ReadError::new(&self.name, self.line, field, problem)
         })?;
         let Value::Object(obj) = value else {
             return Err(self.error(None, Problem::NotAnObject));
@@ -139,14 +172,18 @@ impl<R: BufRead> RecordingReader<R> {
     }
 
     fn read_record(&mut self) -> Result<Option<Record>, ReadError> {
+        if self.ahead.lines > 1 {
+            return self.read_record_ahead();
+        }
         loop {
-            let Some((kind, obj)) = self.next_object()? else {
+            let more = read_line(&mut self.source, &mut self.buf)
+                .map_err(|e| ReadError::new(&self.name, self.line + 1, None, Problem::Io(e)))?;
+            if !more {
                 return Ok(None);
-            };
-            if kind == "header" {
-                return Err(self.error(Some("type".into()), Problem::HeaderRepeated));
             }
-            let Some(record) = parse::record(&kind, &obj).map_err(|f| self.failure(f))? else {
+            self.line += 1;
+            let parsed = parse_line(&self.buf);
+            let Some(record) = parsed.map_err(|(field, problem)| self.error(field, problem))? else {
                 continue;
             };
             self.validator
@@ -155,6 +192,98 @@ impl<R: BufRead> RecordingReader<R> {
             return Ok(Some(record));
         }
     }
+}
+
+impl<R: BufRead> RecordingReader<R> {
+    /// [`Self::read_record`] from blocks parsed ahead.
+    fn read_record_ahead(&mut self) -> Result<Option<Record>, ReadError> {
+        loop {
+            if self.ahead.parsed.is_empty() {
+                if let Some((line, error)) = self.ahead.failed.take() {
+                    return Err(ReadError::new(&self.name, line, None, Problem::Io(error)));
+                }
+                if !self.read_block() {
+                    return Ok(None);
+                }
+            }
+            let Some(parsed) = self.ahead.parsed.pop_front() else {
+                continue;
+            };
+            self.line += 1;
+            let Some(record) = parsed.map_err(|(field, problem)| self.error(field, problem))? else {
+                continue;
+            };
+            self.validator
+                .accept(&record, self.line)
+                .map_err(|f| self.failure(f))?;
+            return Ok(Some(record));
+        }
+    }
+
+    /// Reads and parses the next block of lines; `false` when there is
+    /// nothing more (no line, no error).
+    fn read_block(&mut self) -> bool {
+        let ahead = &mut self.ahead;
+        ahead.text.clear();
+        ahead.ends.clear();
+        while ahead.ends.len() < ahead.lines {
+            match self.source.read_until(b'\n', &mut ahead.text) {
+                Ok(0) => break,
+                Ok(_) => {
+                    if ahead.text.last() == Some(&b'\n') {
+                        ahead.text.pop();
+                    }
+                    ahead.ends.push(ahead.text.len());
+                    ahead.lines_read += 1;
+                }
+                Err(error) => {
+                    ahead.failed = Some((ahead.lines_read + 1, error));
+                    break;
+                }
+            }
+        }
+        let (text, ends) = (&ahead.text, &ahead.ends);
+        let parsed: Vec<Parsed> = (0..ends.len())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|i| {
+                let start = if i == 0 { 0 } else { ends[i - 1] };
+                parse_line(&text[start..ends[i]])
+            })
+            .collect();
+        ahead.parsed.extend(parsed);
+        !ahead.parsed.is_empty() || ahead.failed.is_some()
+    }
+}
+
+/// Checks and parses one record line on its own (no other line needed).
+fn parse_line(bytes: &[u8]) -> Parsed {
+    let text = std::str::from_utf8(bytes).map_err(|_| (None, Problem::NotUtf8))?;
+    if text.trim().is_empty() {
+        return Err((None, Problem::BlankLine));
+    }
+    line::record_line(text)
+}
+
+/// Reads the next line of `source` into `buf` (without its `\n`), counting
+/// it in `line`, and returns it as text once it is known to be UTF-8 and not
+/// blank; `Ok(None)` at the end of the input.
+fn next_text<'b>(
+    source: &mut impl BufRead,
+    buf: &'b mut Vec<u8>,
+    name: &str,
+    line: &mut u64,
+) -> Result<Option<&'b str>, ReadError> {
+    let more = read_line(source, buf).map_err(|e| ReadError::new(name, *line + 1, None, Problem::Io(e)))?;
+    if !more {
+        return Ok(None);
+    }
+    *line += 1;
+    let text = std::str::from_utf8(buf).map_err(|_| ReadError::new(name, *line, None, Problem::NotUtf8))?;
+    if text.trim().is_empty() {
+        return Err(ReadError::new(name, *line, None, Problem::BlankLine));
+    }
+    Ok(Some(text))
 }
 
 impl<R: BufRead> Iterator for RecordingReader<R> {

@@ -6,10 +6,30 @@ const HEADER: &str = r#"{"type":"header","format":"gaze-session","version":1,"na
 const TARGET: &str = r#"{"type":"target","t":1.0,"id":"p2","kind":"person","pos":[0.8,1.1,2.0]}"#;
 const GAZE: &str = r#"{"type":"gaze","t":1.0,"user":"p1","eye":[0.0,1.1,0.0],"head_rot":[1.0,0.0,0.0,0.0],"gaze":[0.2,-0.05],"head":[0.3,0.1]}"#;
 
+/// Everything a reader yields, with its line number after each item.
+fn items<R: std::io::BufRead>(reader: RecordingReader<R>) -> Vec<(Result<Record, String>, u64)> {
+    let mut reader = reader;
+    let mut out = Vec::new();
+    while let Some(item) = reader.next() {
+        out.push((item.map_err(|e| e.to_string()), reader.line()));
+    }
+    out
+}
+
 /// Reads `lines` joined with `\n`; returns the records or the error text.
+/// Reading ahead in blocks of several sizes must give exactly the same
+/// records, error and line numbers as reading line by line.
 fn read(text: &str) -> Result<Vec<Record>, String> {
-    let reader = RecordingReader::new(text.as_bytes(), "meeting.jsonl").map_err(|e| e.to_string())?;
-    reader.collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())
+    let open = || RecordingReader::new(text.as_bytes(), "meeting.jsonl").map_err(|e| e.to_string());
+    let by_line = items(open()?);
+    for block in [2, 3, 1000] {
+        assert_eq!(
+            items(open()?.parse_ahead(block)),
+            by_line,
+            "blocks of {block} lines"
+        );
+    }
+    by_line.into_iter().map(|(item, _)| item).collect()
 }
 
 fn lines(body: &[&str]) -> String {
@@ -248,4 +268,50 @@ fn truncated_gzip_is_an_error_not_a_short_file() {
     let result: Result<Vec<Record>, _> = RecordingReader::open(&path).unwrap().collect();
     let message = result.unwrap_err().to_string();
     assert!(message.contains("cut.jsonl.gz:"), "{message}");
+    // Reading ahead yields every complete record before the read error, and
+    // the same error on the same line.
+    let by_line = items(RecordingReader::open(&path).unwrap());
+    for block in [7, 64, 5000] {
+        let ahead = items(RecordingReader::open(&path).unwrap().parse_ahead(block));
+        assert_eq!(ahead, by_line, "blocks of {block} lines");
+    }
+    assert!(by_line.len() > 100, "{} items", by_line.len());
+}
+
+#[test]
+fn field_order_duplicates_and_the_json_of_unknown_fields() {
+    // `type` need not come first; a key given twice keeps its last value
+    // (as a JSON object map does), whatever the first one was.
+    let reordered = r#"{"t":1.0,"id":"p2","kind":"person","pos":[0.8,1.1,2.0],"type":"target"}"#;
+    let twice = r#"{"type":"target","t":1.0,"id":7,"kind":"person","pos":[0.8,1.1,2.0],"id":"p3"}"#;
+    let records = read(&lines(&[HEADER, reordered, twice])).unwrap();
+    assert!(matches!(&records[0], Record::Target { id, .. } if id == "p2"));
+    assert!(matches!(&records[1], Record::Target { id, .. } if id == "p3"));
+    let msg = fails(&[HEADER, &TARGET.replace("}", r#","t":"late"}"#)], 2, "t");
+    assert!(msg.contains("expected a number, found a string"), "{msg}");
+    // An unknown field is ignored, but it is still JSON: a number beyond
+    // f64 is refused there as anywhere else (JSON has no infinity).
+    let msg = fails(
+        &[HEADER, &TARGET.replace("}", r#","confidence":1e999}"#)],
+        2,
+        "confidence",
+    );
+    assert!(msg.contains("number out of range"), "{msg}");
+    // A field of another record type is ignored, whatever its type.
+    read(&lines(&[
+        HEADER,
+        &TARGET.replace("}", r#","speaking":"yes","eye":3}"#),
+    ]))
+    .unwrap();
+    // Escaped keys and values are unescaped.
+    let escaped = TARGET.replace(r#""id":"p2""#, r#""\u0069d":"p\u0032""#);
+    let records = read(&lines(&[HEADER, &escaped])).unwrap();
+    assert!(matches!(&records[0], Record::Target { id, .. } if id == "p2"));
+    // With a wrong length and a non-number, the length is reported.
+    let msg = fails(
+        &[HEADER, &TARGET.replace("[0.8,1.1,2.0]", r#"["a",1.1]"#)],
+        2,
+        "pos",
+    );
+    assert!(msg.contains("expected an array of 3 numbers, found 2"), "{msg}");
 }
