@@ -71,6 +71,12 @@ pub struct EvalArgs {
     /// Online: refit when this many seconds of session time have passed.
     #[arg(long, value_name = "SECS")]
     refit_every_seconds: Option<f64>,
+    /// Online: make every refit a full LMedS search, as in the paper (by
+    /// default a refit starts from the previous fit and tries fewer random
+    /// proposals while that fit still explains the set; see the engine's
+    /// `online` module).
+    #[arg(long)]
+    cold_refits: bool,
     /// Gaze-cue constraint: keep weak labels within DEG of the raw gaze.
     #[arg(long, value_name = "DEG")]
     gaze_cue: Option<f64>,
@@ -147,6 +153,7 @@ pub fn config(args: &EvalArgs) -> anyhow::Result<EvalConfig> {
         anyhow::ensure!(iterations > 0, "--iterations must be at least 1");
         config.robust.iterations = iterations;
     }
+    config.warm.enabled = !args.cold_refits;
     if args.refit_every_samples.is_some() || args.refit_every_seconds.is_some() {
         if let Some(s) = args.refit_every_seconds {
             anyhow::ensure!(

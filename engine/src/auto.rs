@@ -26,7 +26,7 @@
 //! Truth is never read: everything above is computed from weak labels.
 
 use crate::model::ModelKind;
-use crate::robust::{fit_robust, Fit, FitError, FitScratch, RobustConfig};
+use crate::robust::{fit_robust, fit_robust_warm, Fit, FitError, FitScratch, RobustConfig, WarmStart};
 use crate::sample::SampleSet;
 use crate::weights::target_weights;
 use crate::{median::weighted_median, vfoa::TargetId};
@@ -254,6 +254,21 @@ impl ModelSelector {
         rng: &mut R,
         scratch: &mut FitScratch,
     ) -> Result<Fit, FitError> {
+        self.fit_warm(set, config, robust, None, rng, scratch)
+    }
+
+    /// [`Self::fit`], fitting the remembered model from `warm` when the
+    /// choice is not due (see [`crate::online`] on warm refits); a choice,
+    /// when due, is made from scratch.
+    pub fn fit_warm<R: Rng + ?Sized>(
+        &mut self,
+        set: &SampleSet,
+        config: &AutoConfig,
+        robust: &RobustConfig,
+        warm: Option<&WarmStart>,
+        rng: &mut R,
+        scratch: &mut FitScratch,
+    ) -> Result<Fit, FitError> {
         let due = match self.chosen {
             None => true,
             Some((_, reason)) => {
@@ -263,7 +278,11 @@ impl ModelSelector {
             }
         };
         if let (false, Some((model, _))) = (due, self.chosen) {
-            if let Ok(fit) = fit_robust(set, model, robust, rng, scratch) {
+            let fitted = match warm {
+                Some(warm) => fit_robust_warm(set, model, robust, warm, rng, scratch),
+                None => fit_robust(set, model, robust, rng, scratch),
+            };
+            if let Ok(fit) = fitted {
                 self.refits_since_choice += 1;
                 return Ok(fit);
             }

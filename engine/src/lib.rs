@@ -40,8 +40,10 @@ pub mod weights;
 pub use auto::{choose_and_fit, AutoChoice, AutoConfig};
 pub use geometry::{angles, Angles};
 pub use model::{ModelKind, Params};
-pub use online::{ModelChoice, OnlineCalibrator, OnlineConfig, OnlineSet, RefitPolicy};
-pub use robust::{fit_robust, Fit, FitError, FitScratch, ResidualNorm, RobustConfig};
+pub use online::{ModelChoice, OnlineCalibrator, OnlineConfig, OnlineSet, RefitPolicy, WarmConfig};
+pub use robust::{
+    fit_robust, fit_robust_warm, Fit, FitError, FitScratch, ResidualNorm, RobustConfig, WarmStart,
+};
 pub use sample::{Sample, SampleSet};
 pub use vfoa::{TargetId, TargetView, Vfoa};
 

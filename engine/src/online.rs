@@ -1,10 +1,59 @@
 //! Online calibration (Sec. 4.7): a bounded sample set where a new sample
 //! replaces a uniformly random old one when full, a refit policy, and the
 //! per-user calibrator that ties them to a model.
+//!
+//! # Warm refits
+//!
+//! Between two refits the set changes little (at N_max = 1000 and 30 labels
+//! a second, a refit every second sees ≤ 3% of the samples replaced), so
+//! running the whole LMedS search (500 random proposals) every time mostly
+//! rediscovers the previous answer. A refit therefore starts from the
+//! previous fit of the same model ([`WarmStart`], [`WarmConfig`]):
+//!
+//! 1. The previous search's winning proposal ([`Fit::proposal`]: a minimal
+//!    subset fit like any other, not the final least-squares fit) is the
+//!    first proposal: its weighted median of squared residuals on the new
+//!    set is computed (one full scan).
+//! 2. It *still explains the set* when that median is at most
+//!    `1 + tolerance` (25%) times the median it had on the previous set.
+//!    Then only `m` random proposals follow instead of `iterations`, where
+//!    `m` is the smallest number with `(1 − q^p)^m ≤ α`: with a share `q` of
+//!    inliers, `m` random subsets of `p` samples (the model's subset) contain
+//!    one made of inliers only, except with probability `α`
+//!    ([`proposals_for`]). The bound uses the worst case LMedS can handle,
+//!    `q = ½` (its breakdown point: with fewer inliers the median itself is
+//!    an outlier's residual), and `α = 10⁻³`: `m` = 10, 52, 218 for
+//!    `p` = 1, 3, 5 (Cst, the gaze models, the head models). So a better
+//!    model that a fresh all-inlier subset would reveal is still found with
+//!    probability ≥ 0.999 at every warm refit, and the winner of a warm
+//!    refit is the best of the previous winner and `m` new draws — the
+//!    previous search's 500 draws are, in effect, carried over. Otherwise
+//!    (the median grew: the errors drifted, a new target, a burst of bad
+//!    labels) the full search runs, with the previous winner as one more
+//!    candidate.
+//! 3. Whatever wins is filtered and refitted by least squares as in a full
+//!    search, so a warm refit computes the same kind of estimate.
+//! 4. A full search runs at least every `full_every` (10) refits, and
+//!    whenever the samples accepted since the last full search make up a
+//!    quarter of the set or more (`max_new_share`: a growing set, or a small
+//!    N_max renewed quickly), so warm refits only reuse a search made on
+//!    mostly the same samples and never hold on to a stale optimum for long.
+//!    The first fit, a refit after a model change, a reset or a failed fit,
+//!    and the automatic model choice whenever it re-chooses, are full
+//!    searches.
+//!
+//! The warm path draws fewer random numbers, so its results differ from a
+//! full search's by the luck of the draws: on the simulated sessions the
+//! online scores of both stay within the spread between two LMedS seeds
+//! (`benches/README.md`). Everything stays deterministic given the
+//! calibrator's generator; the live service runs this same calibrator, so
+//! it computes what `gazecal eval --mode online` computes.
 
 use crate::auto::{choose_and_fit, AutoConfig, ModelSelector};
 use crate::model::{ModelKind, Params};
-use crate::robust::{fit_robust, Fit, FitError, FitScratch, RobustConfig};
+use crate::robust::{
+    fit_robust, fit_robust_warm, proposals_for, Fit, FitError, FitScratch, RobustConfig, WarmStart,
+};
 use crate::sample::{NonFiniteSample, Sample, SampleSet};
 use rand::Rng;
 
@@ -176,6 +225,42 @@ pub enum ModelChoice {
     Auto,
 }
 
+/// How online refits start from the previous fit (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WarmConfig {
+    /// Start refits from the previous fit; `false`: every refit is a full
+    /// search, as in the paper.
+    pub enabled: bool,
+    /// The previous parameters still explain the set while their median
+    /// grew by at most this fraction.
+    pub tolerance: f64,
+    /// The share of inliers the number of warm proposals is computed for.
+    pub inlier_share: f64,
+    /// The probability of no all-inlier subset among the warm proposals.
+    pub miss_probability: f64,
+    /// A full search at least every this many refits.
+    pub full_every: u32,
+    /// A full search whenever the samples accepted since the last one make
+    /// up at least this share of the set.
+    pub max_new_share: f64,
+}
+
+impl Default for WarmConfig {
+    /// On; tolerance 25%, `q = ½`, `α = 10⁻³`, a full search every 10
+    /// refits or once a quarter of the set is new.
+    fn default() -> Self {
+        WarmConfig {
+            enabled: true,
+            tolerance: 0.25,
+            inlier_share: 0.5,
+            miss_probability: 1e-3,
+            full_every: 10,
+            max_new_share: 0.25,
+        }
+    }
+}
+
 /// Everything an online calibrator is configured with.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -192,6 +277,8 @@ pub struct OnlineConfig {
     pub robust: RobustConfig,
     /// The automatic choice.
     pub auto: AutoConfig,
+    /// Warm refits.
+    pub warm: WarmConfig,
 }
 
 impl Default for OnlineConfig {
@@ -203,6 +290,7 @@ impl Default for OnlineConfig {
             model: ModelChoice::Auto,
             robust: RobustConfig::default(),
             auto: AutoConfig::default(),
+            warm: WarmConfig::default(),
         }
     }
 }
@@ -219,6 +307,10 @@ pub struct OnlineCalibrator<R> {
     selector: ModelSelector,
     rng: R,
     scratch: FitScratch,
+    /// Warm refits since the last full search.
+    warm_refits: u32,
+    /// Samples accepted into the set when the last full search ran.
+    accepted_at_full: u64,
 }
 
 impl<R: Rng> OnlineCalibrator<R> {
@@ -233,6 +325,8 @@ impl<R: Rng> OnlineCalibrator<R> {
             selector: ModelSelector::new(),
             rng,
             scratch: FitScratch::new(),
+            warm_refits: 0,
+            accepted_at_full: 0,
         }
     }
 
@@ -251,23 +345,53 @@ impl<R: Rng> OnlineCalibrator<R> {
             return None;
         }
         self.schedule.refitted(now);
+        let warm = self.warm_start();
         let (set, config) = (self.set.samples(), &self.config);
-        let outcome = match config.model {
-            ModelChoice::Fixed(model) => {
+        let outcome = match (config.model, &warm) {
+            (ModelChoice::Fixed(model), Some(warm)) => {
+                fit_robust_warm(set, model, &config.robust, warm, &mut self.rng, &mut self.scratch)
+            }
+            (ModelChoice::Fixed(model), None) => {
                 fit_robust(set, model, &config.robust, &mut self.rng, &mut self.scratch)
             }
-            ModelChoice::Auto => self.selector.fit(
+            (ModelChoice::Auto, _) => self.selector.fit_warm(
                 set,
                 &config.auto,
                 &config.robust,
+                warm.as_ref(),
                 &mut self.rng,
                 &mut self.scratch,
             ),
         };
         if let Ok(fit) = outcome {
+            if fit.warm {
+                self.warm_refits += 1;
+            } else {
+                self.warm_refits = 0;
+                self.accepted_at_full = self.set.accepted();
+            }
             self.current = Some(fit);
         }
         Some(outcome)
+    }
+
+    /// The warm start of the next refit, if it may be warm (module doc).
+    fn warm_start(&self) -> Option<WarmStart> {
+        let warm = &self.config.warm;
+        let current = self.current.as_ref()?;
+        let new = self.set.accepted().saturating_sub(self.accepted_at_full) as f64;
+        let due_full = self.warm_refits + 1 >= warm.full_every.max(1)
+            || new >= warm.max_new_share * self.set.len() as f64;
+        if !warm.enabled || due_full {
+            return None;
+        }
+        let subset = self
+            .config
+            .robust
+            .subset_size
+            .unwrap_or(current.model.minimal_subset());
+        let proposals = proposals_for(subset, warm.inlier_share, warm.miss_probability);
+        Some(WarmStart::from_fit(current, warm.tolerance, proposals))
     }
 
     /// The corrected gaze, or `None` while not calibrated.
@@ -318,6 +442,8 @@ impl<R: Rng> OnlineCalibrator<R> {
         self.current = None;
         self.selector.reset();
         self.schedule = RefitSchedule::new(self.config.refit);
+        self.warm_refits = 0;
+        self.accepted_at_full = 0;
     }
 }
 

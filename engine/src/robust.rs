@@ -84,6 +84,72 @@ pub struct Fit {
     pub median_sq_residual: [f64; 2],
     /// Proposals skipped because their subset was degenerate.
     pub degenerate_subsets: u32,
+    /// The winning LMedS proposal (per axis for the per-axis residual): the
+    /// parameters whose residuals the filter used. A warm refit starts from
+    /// it, so that its first proposal is of the same kind as the random ones
+    /// and is compared with the very median it had (the final least-squares
+    /// fit, ridge-pulled towards the identity or fitted to the best half
+    /// only, would bias which samples the next filter keeps).
+    pub proposal: Params,
+    /// The fit started from a [`WarmStart`] whose parameters still explained
+    /// the set, so only the warm start's smaller number of random proposals
+    /// was tried (see [`fit_robust_warm`]); `false` for a full search.
+    pub warm: bool,
+}
+
+/// A refit's starting point: the previous fit of the same model, tried as
+/// the first proposal, and how many random proposals suffice while its
+/// parameters still explain the set (the rule and why it is safe are in
+/// [`crate::online`]'s module doc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarmStart {
+    /// The model the parameters are of; a warm start of another model is
+    /// ignored.
+    pub model: ModelKind,
+    /// The parameters tried first (the previous fit's [`Fit::proposal`]).
+    pub params: Params,
+    /// Per axis (the same twice for the joint residual): the largest weighted
+    /// median of squared residuals the previous parameters may have on the
+    /// new set and still count as explaining it, rad².
+    pub limit: [f64; 2],
+    /// Random proposals tried (per axis for the per-axis residual) when they
+    /// do; never more than the configured iterations.
+    pub proposals: u32,
+}
+
+impl WarmStart {
+    /// Starts from `previous`'s winning proposal ([`Fit::proposal`]): it
+    /// still explains a set when its median there is at most `1 + tolerance`
+    /// times its median on the previous set, and then `proposals` random
+    /// proposals are tried.
+    pub fn from_fit(previous: &Fit, tolerance: f64, proposals: u32) -> Self {
+        WarmStart {
+            model: previous.model,
+            params: previous.proposal,
+            limit: previous
+                .median_sq_residual
+                .map(|m| m * (1.0 + tolerance.max(0.0))),
+            proposals,
+        }
+    }
+}
+
+/// Random minimal subsets needed so that, with a share `inlier_share` of
+/// inliers, all of some subset of `subset` samples are inliers except with
+/// probability `miss_probability`: the smallest `m` with
+/// `(1 − q^p)^m ≤ α`, i.e. `⌈ln α / ln(1 − q^p)⌉` (at least 1).
+pub fn proposals_for(subset: usize, inlier_share: f64, miss_probability: f64) -> u32 {
+    let all_inliers = inlier_share.clamp(0.0, 1.0).powi(subset.min(64) as i32);
+    let alpha = miss_probability.clamp(f64::MIN_POSITIVE, 1.0);
+    if all_inliers >= 1.0 {
+        return 1;
+    }
+    let m = (alpha.ln() / (-all_inliers).ln_1p()).ceil();
+    if m.is_finite() {
+        m.clamp(1.0, f64::from(u32::MAX)) as u32
+    } else {
+        u32::MAX
+    }
 }
 
 /// Why a set could not be fitted. The caller keeps whatever parameters it
@@ -180,6 +246,35 @@ pub fn fit_robust<R: Rng + ?Sized>(
     rng: &mut R,
     scratch: &mut FitScratch,
 ) -> Result<Fit, FitError> {
+    fit(set, model, config, None, rng, scratch)
+}
+
+/// [`fit_robust`] from a warm start (an online refit): the previous
+/// parameters are the first proposal; if their weighted median on `set` is
+/// within the warm start's limit, only `warm.proposals` random proposals
+/// follow, else the full `config.iterations`. The result is marked
+/// [`Fit::warm`] accordingly. A warm start of another model than `model` is
+/// ignored (a full search).
+pub fn fit_robust_warm<R: Rng + ?Sized>(
+    set: &SampleSet,
+    model: ModelKind,
+    config: &RobustConfig,
+    warm: &WarmStart,
+    rng: &mut R,
+    scratch: &mut FitScratch,
+) -> Result<Fit, FitError> {
+    let warm = (warm.model == model && warm.params.is_finite()).then_some(warm);
+    fit(set, model, config, warm, rng, scratch)
+}
+
+fn fit<R: Rng + ?Sized>(
+    set: &SampleSet,
+    model: ModelKind,
+    config: &RobustConfig,
+    warm: Option<&WarmStart>,
+    rng: &mut R,
+    scratch: &mut FitScratch,
+) -> Result<Fit, FitError> {
     let subset = check_config(model, config)?;
     let n = set.len();
     if n < subset {
@@ -211,29 +306,41 @@ pub fn fit_robust<R: Rng + ?Sized>(
     let mut best_rows = [[0.0; WIDTH]; 2];
     let mut medians = [f64::INFINITY; 2];
     let mut degenerate = 0;
+    let mut all_warm = warm.is_some();
     for &which in passes {
-        let (rows, median, skipped) = search(
+        let start = warm.map(|w| {
+            let axis = usize::from(which == Which::Pitch);
+            Start {
+                rows: w.params.to_rows(),
+                limit: w.limit[axis],
+                proposals: w.proposals,
+            }
+        });
+        let (rows, median, skipped, warmed) = search(
             set,
             &proposal_design,
             which,
             subset,
             config.iterations,
+            start,
             total,
             rng,
             scratch,
         );
+        all_warm &= warmed;
         degenerate += skipped;
         // A ridge model is well posed on any set: when no minimal subset is
         // regular (constant head pose, identical gaze…), search again with
         // regularised proposals rather than refusing the set.
         let (rows, median) = match rows {
             None if design.is_regularised() && !config.regularise_proposals => {
-                let (rows, median, _) = search(
+                let (rows, median, _, _) = search(
                     set,
                     &design,
                     which,
                     subset,
                     config.iterations,
+                    None,
                     total,
                     rng,
                     scratch,
@@ -297,6 +404,8 @@ pub fn fit_robust<R: Rng + ?Sized>(
         n_inliers: [normal[0].count(), normal[1].count()],
         median_sq_residual: medians,
         degenerate_subsets: degenerate,
+        proposal: Params::from_rows(best_rows),
+        warm: all_warm,
     })
 }
 
@@ -479,9 +588,19 @@ fn shuffle_into<R: Rng + ?Sized>(set: &SampleSet, rng: &mut R, scratch: &mut Fit
     scratch.pairs.resize(n, (0.0, 0.0));
 }
 
+/// The first proposal of a warm search (see [`WarmStart`]), for one pass.
+#[derive(Debug, Clone, Copy)]
+struct Start {
+    rows: [[f64; WIDTH]; 2],
+    limit: f64,
+    proposals: u32,
+}
+
 /// The LMedS search for one residual kind over `scratch.shuffled`: returns
 /// the best proposal's full rows (`None` if every subset was degenerate), its
-/// weighted median and the number of degenerate subsets.
+/// weighted median, the number of degenerate subsets, and whether a warm
+/// `start` explained the set (and so only its `proposals` random proposals
+/// were tried instead of `iterations`).
 #[allow(clippy::too_many_arguments)]
 fn search<R: Rng + ?Sized>(
     set: &SampleSet,
@@ -489,14 +608,27 @@ fn search<R: Rng + ?Sized>(
     which: Which,
     subset: usize,
     iterations: u32,
+    start: Option<Start>,
     total: f64,
     rng: &mut R,
     scratch: &mut FitScratch,
-) -> (Option<[[f64; WIDTH]; 2]>, f64, u32) {
+) -> (Option<[[f64; WIDTH]; 2]>, f64, u32, bool) {
     let n = set.len();
     let mut best: Option<[[f64; WIDTH]; 2]> = None;
     let mut best_median = f64::INFINITY;
     let mut degenerate = 0;
+    let mut iterations = iterations;
+    let mut warmed = false;
+    if let Some(start) = start {
+        if let Some(median) = weighted_median_of(&start.rows, which, f64::INFINITY, n, total, scratch) {
+            best = Some(start.rows);
+            best_median = median;
+            if median <= start.limit {
+                iterations = iterations.min(start.proposals);
+                warmed = true;
+            }
+        }
+    }
     let mut chosen = [0usize; MAX_SUBSET];
     for _ in 0..iterations {
         draw_distinct(rng, n, &mut chosen[..subset]);
@@ -515,39 +647,55 @@ fn search<R: Rng + ?Sized>(
             continue;
         };
         let rows = design.full_rows(rows);
-        let columns = &scratch.shuffled;
-        let residuals = &mut scratch.residuals32;
-        let bound = best_median as f32;
-        let complete = match which {
-            Which::Joint => scan::<0>(columns, &rows, residuals, bound, total),
-            Which::Yaw => scan::<1>(columns, &rows, residuals, bound, total),
-            Which::Pitch => scan::<2>(columns, &rows, residuals, bound, total),
+        let Some(median) = weighted_median_of(&rows, which, best_median, n, total, scratch) else {
+            continue;
         };
-        if !complete {
-            continue;
-        }
-        // Only residuals at or below the bound can be the median (it beats
-        // the bound, or the proposal is not better): select among those.
-        let weights = &scratch.shuffled_weights;
-        let mut kept = 0;
-        let mut kept_weight = 0.0;
-        for (r, w) in residuals[..n].iter().zip(weights) {
-            if *r <= bound {
-                scratch.pairs[kept] = (f64::from(*r), *w);
-                kept += 1;
-                kept_weight += *w;
-            }
-        }
-        if kept_weight < 0.5 * total {
-            continue;
-        }
-        let median = weighted_median(&mut scratch.pairs[..kept], total);
         if median < best_median {
             best_median = median;
             best = Some(rows);
         }
     }
-    (best, best_median, degenerate)
+    (best, best_median, degenerate, warmed)
+}
+
+/// The weighted median of the squared residuals (of kind `which`) of
+/// proposal `rows` over `scratch.shuffled`, or `None` when it is certainly
+/// not below `bound` (found out early, usually, by the scan).
+fn weighted_median_of(
+    rows: &[[f64; WIDTH]; 2],
+    which: Which,
+    bound: f64,
+    n: usize,
+    total: f64,
+    scratch: &mut FitScratch,
+) -> Option<f64> {
+    let columns = &scratch.shuffled;
+    let residuals = &mut scratch.residuals32;
+    let bound = bound as f32;
+    let complete = match which {
+        Which::Joint => scan::<0>(columns, rows, residuals, bound, total),
+        Which::Yaw => scan::<1>(columns, rows, residuals, bound, total),
+        Which::Pitch => scan::<2>(columns, rows, residuals, bound, total),
+    };
+    if !complete {
+        return None;
+    }
+    // Only residuals at or below the bound can be the median (it beats
+    // the bound, or the proposal is not better): select among those.
+    let weights = &scratch.shuffled_weights;
+    let mut kept = 0;
+    let mut kept_weight = 0.0;
+    for (r, w) in residuals[..n].iter().zip(weights) {
+        if *r <= bound {
+            scratch.pairs[kept] = (f64::from(*r), *w);
+            kept += 1;
+            kept_weight += *w;
+        }
+    }
+    if kept_weight < 0.5 * total {
+        return None;
+    }
+    Some(weighted_median(&mut scratch.pairs[..kept], total))
 }
 
 /// Draws `out.len()` distinct indices below `n` (`n ≥ out.len()`).

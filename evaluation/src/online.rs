@@ -25,6 +25,7 @@ pub fn online_config(choice: ModelChoice, config: &EvalConfig) -> OnlineConfig {
         model: choice,
         robust: config.robust,
         auto: config.auto,
+        warm: config.warm,
         ..OnlineConfig::default()
     }
 }

@@ -2,7 +2,7 @@
 //! models, prior × models) and the seed of every (user, row) fit.
 
 use gazecal_engine::prior::LabelConfig;
-use gazecal_engine::{AutoConfig, ModelChoice, ModelKind, RefitPolicy, RobustConfig};
+use gazecal_engine::{AutoConfig, ModelChoice, ModelKind, RefitPolicy, RobustConfig, WarmConfig};
 use std::fmt;
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -183,6 +183,9 @@ pub struct EvalConfig {
     pub nmax: Option<usize>,
     /// Online: when to refit.
     pub refit: RefitPolicy,
+    /// Online: warm refits from the previous fit (the engine's default; off:
+    /// every refit is a full search).
+    pub warm: WarmConfig,
     /// Frame rate of idiap-txt inputs.
     pub fps: f64,
     /// Cross-session: fit on this recording, score on the inputs.
@@ -204,6 +207,7 @@ impl Default for EvalConfig {
             nmin: 10,
             nmax: Some(1000),
             refit: RefitPolicy::default(),
+            warm: WarmConfig::default(),
             fps: 30.0,
             calibrate_on: None,
         }
