@@ -1,8 +1,9 @@
 //! Wall time of `gazecal eval` on a 10-minute four-person meeting (4 users ×
 //! 18 000 frames): every row offline, and online with N_max = 1000 and a
 //! refit every second of session time; and of its reading step alone (the
-//! recording reader, then the reader with the session adapter). Prints the
-//! median of a few runs.
+//! recording reader, then the reader with the session adapter); and online
+//! again with every refit a full search (`--cold-refits`, the in-run
+//! baseline of the warm refits). Prints the median of a few runs.
 //!
 //! `cargo bench -p gazecal-benches --bench eval` (`-- --quick` for one run
 //! of each).
@@ -126,5 +127,14 @@ fn main() {
         if quick { 1 } else { 3 },
         &path,
         &online,
+    );
+    // The in-run baseline of the warm refits: every refit a full search.
+    let mut cold = online.clone();
+    cold.warm.enabled = false;
+    time(
+        "eval online, as above, cold refits",
+        if quick { 1 } else { 3 },
+        &path,
+        &cold,
     );
 }
