@@ -1,15 +1,18 @@
 //! Wall time of `gazecal eval` on a 10-minute four-person meeting (4 users ×
 //! 18 000 frames): every row offline, and online with N_max = 1000 and a
 //! refit every second of session time; and of its reading step alone (the
-//! recording reader, then the reader with the session adapter); and online
+//! recording reader line by line and parsing ahead on all cores, then
+//! `gazecal eval`'s reading step: reader and session adapter); and online
 //! again with every refit a full search (`--cold-refits`, the in-run
-//! baseline of the warm refits). Prints the median of a few runs.
+//! baseline of the warm refits). Prints the median wall and CPU time of a
+//! few runs.
 //!
 //! `cargo bench -p gazecal-benches --bench eval` (`-- --quick` for one run
 //! of each).
 
 use gazecal_engine::RefitPolicy;
 use gazecal_eval::data::collect_recording;
+use gazecal_eval::source::PARSE_AHEAD_LINES;
 use gazecal_eval::{evaluate, EvalConfig, Mode, NoProgress};
 use gazecal_recording::{RecordingReader, RecordingWriter};
 use gazecal_simulator::{header, simulate, Scenario};
@@ -21,38 +24,26 @@ fn median(mut xs: Vec<f64>) -> f64 {
     xs[xs.len() / 2]
 }
 
-fn time(name: &str, runs: usize, path: &PathBuf, config: &EvalConfig) {
-    let mut walls = Vec::new();
-    let mut phases = Vec::new();
-    for _ in 0..runs {
-        let started = Instant::now();
-        let evaluation = match evaluate(std::slice::from_ref(path), config, &NoProgress) {
-            Ok(e) => e,
-            Err(e) => {
-                eprintln!("{name}: {e}");
-                std::process::exit(1);
-            }
-        };
-        walls.push(started.elapsed().as_secs_f64());
-        phases = evaluation.report.timings.clone();
+/// CPU time (user + system, all threads) of this process so far, seconds.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return f64::NAN;
     }
-    let phases: Vec<String> = phases.iter().map(|(p, t)| format!("{p} {t:.3}")).collect();
-    println!(
-        "{name:<40} median {:>7.3} s over {runs} runs (min {:.3}, max {:.3}); last run: {}",
-        median(walls.clone()),
-        walls.iter().copied().fold(f64::INFINITY, f64::min),
-        walls.iter().copied().fold(0.0, f64::max),
-        phases.join(", ")
-    );
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }
 
-/// Times `step` `runs` times; prints the median, the extremes and what the
+/// Times `step` `runs` times; prints the median wall time, its extremes,
+/// the median CPU time (both cores: up to twice the wall time; less
+/// affected by other load on the machine than the wall time) and what the
 /// last run returned.
 fn time_step(name: &str, runs: usize, mut step: impl FnMut() -> Result<String, String>) {
-    let mut walls = Vec::new();
+    let (mut walls, mut cpus) = (Vec::new(), Vec::new());
     let mut last = String::new();
     for _ in 0..runs {
-        let started = Instant::now();
+        let (started, cpu) = (Instant::now(), cpu_seconds());
         last = match step() {
             Ok(what) => what,
             Err(e) => {
@@ -61,13 +52,40 @@ fn time_step(name: &str, runs: usize, mut step: impl FnMut() -> Result<String, S
             }
         };
         walls.push(started.elapsed().as_secs_f64());
+        cpus.push(cpu_seconds() - cpu);
     }
     println!(
-        "{name:<40} median {:>7.3} s over {runs} runs (min {:.3}, max {:.3}); {last}",
+        "{name:<40} median {:>7.3} s over {runs} runs (min {:.3}, max {:.3}), cpu {:.3} s; {last}",
         median(walls.clone()),
         walls.iter().copied().fold(f64::INFINITY, f64::min),
         walls.iter().copied().fold(0.0, f64::max),
+        median(cpus),
     );
+}
+
+/// Times `gazecal eval` with `config`; reports the phases of the last run.
+fn time(name: &str, runs: usize, path: &PathBuf, config: &EvalConfig) {
+    time_step(name, runs, || {
+        let evaluation =
+            evaluate(std::slice::from_ref(path), config, &NoProgress).map_err(|e| e.to_string())?;
+        let phases: Vec<String> = (evaluation.report.timings.iter())
+            .map(|(p, t)| format!("{p} {t:.3}"))
+            .collect();
+        Ok(format!("last run: {}", phases.join(", ")))
+    });
+}
+
+/// Reads the recording at `path`, `ahead` lines ahead, and counts its records.
+fn count_records(path: &PathBuf, ahead: usize) -> Result<String, String> {
+    let reader = RecordingReader::open(path)
+        .map_err(|e| e.to_string())?
+        .parse_ahead(ahead);
+    let mut count = 0u64;
+    for record in reader {
+        record.map_err(|e| e.to_string())?;
+        count += 1;
+    }
+    Ok(format!("{count} records"))
 }
 
 fn main() {
@@ -96,14 +114,9 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
     let runs = if quick { 1 } else { 5 };
-    time_step("read: records only", runs, || {
-        let reader = RecordingReader::open(&path).map_err(|e| e.to_string())?;
-        let mut count = 0u64;
-        for record in reader {
-            record.map_err(|e| e.to_string())?;
-            count += 1;
-        }
-        Ok(format!("{count} records"))
+    time_step("read: records, line by line", runs, || count_records(&path, 1));
+    time_step("read: records, parsed ahead", runs, || {
+        count_records(&path, PARSE_AHEAD_LINES)
     });
     time_step("read: records and session adapter", runs, || {
         let defaults = EvalConfig::default();
