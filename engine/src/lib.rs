@@ -31,6 +31,7 @@ pub mod model;
 pub mod offline;
 pub mod online;
 pub mod prior;
+pub mod resume;
 pub mod robust;
 pub mod sample;
 pub mod synth;
@@ -41,6 +42,7 @@ pub use auto::{choose_and_fit, AutoChoice, AutoConfig};
 pub use geometry::{angles, Angles};
 pub use model::{ModelKind, Params};
 pub use online::{ModelChoice, OnlineCalibrator, OnlineConfig, OnlineSet, RefitPolicy, WarmConfig};
+pub use resume::{CalibratorState, ResumeError};
 pub use robust::{
     fit_robust, fit_robust_warm, Fit, FitError, FitScratch, ResidualNorm, RobustConfig, WarmStart,
 };

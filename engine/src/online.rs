@@ -48,6 +48,10 @@
 //! (`benches/README.md`). Everything stays deterministic given the
 //! calibrator's generator; the live service runs this same calibrator, so
 //! it computes what `gazecal eval --mode online` computes.
+//! The warm memory (the fit's winning proposal, the warm refits and the
+//! accepted samples since the last full search) is part of
+//! [`crate::CalibratorState`], so a calibrator resumed from a store refits
+//! exactly as one that never stopped.
 
 use crate::auto::{choose_and_fit, AutoConfig, ModelSelector};
 use crate::model::{ModelKind, Params};
@@ -63,9 +67,9 @@ use rand::Rng;
 /// `(1 − 1/capacity)^k`.
 #[derive(Debug, Clone)]
 pub struct OnlineSet {
-    samples: SampleSet,
-    capacity: Option<usize>,
-    accepted: u64,
+    pub(crate) samples: SampleSet,
+    pub(crate) capacity: Option<usize>,
+    pub(crate) accepted: u64,
 }
 
 /// Where [`OnlineSet::push`] put a sample.
@@ -166,8 +170,8 @@ impl Default for RefitPolicy {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefitSchedule {
     policy: RefitPolicy,
-    new_samples: u32,
-    last_refit: Option<f64>,
+    pub(crate) new_samples: u32,
+    pub(crate) last_refit: Option<f64>,
 }
 
 impl RefitSchedule {
@@ -185,7 +189,9 @@ impl RefitSchedule {
         self.new_samples = self.new_samples.saturating_add(1);
     }
 
-    /// True when a refit is due at time `now`.
+    /// True when a refit is due at time `now`. Time going back before the
+    /// last refit (a session clock restarted, as after a service restart)
+    /// makes a time-based refit due rather than postponing it.
     pub fn due(&self, now: f64) -> bool {
         if self.new_samples == 0 {
             return false;
@@ -197,7 +203,7 @@ impl RefitSchedule {
         let by_time = self
             .policy
             .every_seconds
-            .is_some_and(|s| self.last_refit.is_none_or(|last| now - last >= s));
+            .is_some_and(|s| self.last_refit.is_none_or(|last| now - last >= s || now < last));
         let neither = self.policy.every_samples.is_none() && self.policy.every_seconds.is_none();
         by_count || by_time || neither
     }
@@ -300,17 +306,17 @@ impl Default for OnlineConfig {
 /// the live service runs the same steps with the refit on a worker.
 #[derive(Debug, Clone)]
 pub struct OnlineCalibrator<R> {
-    config: OnlineConfig,
-    set: OnlineSet,
-    schedule: RefitSchedule,
-    current: Option<Fit>,
-    selector: ModelSelector,
-    rng: R,
-    scratch: FitScratch,
+    pub(crate) config: OnlineConfig,
+    pub(crate) set: OnlineSet,
+    pub(crate) schedule: RefitSchedule,
+    pub(crate) current: Option<Fit>,
+    pub(crate) selector: ModelSelector,
+    pub(crate) rng: R,
+    pub(crate) scratch: FitScratch,
     /// Warm refits since the last full search.
-    warm_refits: u32,
+    pub(crate) warm_refits: u32,
     /// Samples accepted into the set when the last full search ran.
-    accepted_at_full: u64,
+    pub(crate) accepted_at_full: u64,
 }
 
 impl<R: Rng> OnlineCalibrator<R> {
@@ -365,7 +371,7 @@ impl<R: Rng> OnlineCalibrator<R> {
         };
         if let Ok(fit) = outcome {
             if fit.warm {
-                self.warm_refits += 1;
+                self.warm_refits = self.warm_refits.saturating_add(1);
             } else {
                 self.warm_refits = 0;
                 self.accepted_at_full = self.set.accepted();
@@ -380,7 +386,7 @@ impl<R: Rng> OnlineCalibrator<R> {
         let warm = &self.config.warm;
         let current = self.current.as_ref()?;
         let new = self.set.accepted().saturating_sub(self.accepted_at_full) as f64;
-        let due_full = self.warm_refits + 1 >= warm.full_every.max(1)
+        let due_full = self.warm_refits.saturating_add(1) >= warm.full_every.max(1)
             || new >= warm.max_new_share * self.set.len() as f64;
         if !warm.enabled || due_full {
             return None;

@@ -1,6 +1,7 @@
 //! Validation errors that name the offending field and value.
 
 use crate::id::IdError;
+use crate::payload::RejectReason;
 use core::fmt;
 
 /// A payload field, possibly an element of an array field: `gaze[0]`, `user`, `users[3]`.
@@ -116,6 +117,15 @@ pub enum PayloadError {
         /// The id found (escaped if malformed).
         value: String,
     },
+    /// An id that the recording format reserves for another meaning (`aversion`, the VFOA of
+    /// looking at no target), so that it cannot name a target.
+    #[error("{field}: the id {value:?} is reserved")]
+    ReservedId {
+        /// The field.
+        field: Field,
+        /// The reserved id found.
+        value: &'static str,
+    },
     /// A byte buffer of the wrong size for the payload type ([`crate::Payload::from_bytes`]).
     #[error("payload: {actual} bytes, expected {expected}")]
     Size {
@@ -138,8 +148,29 @@ impl PayloadError {
             | PayloadError::Reserved { field, .. }
             | PayloadError::TooLarge { field, .. }
             | PayloadError::InvalidUtf8 { field, .. }
-            | PayloadError::UnexpectedId { field, .. } => Some(*field),
+            | PayloadError::UnexpectedId { field, .. }
+            | PayloadError::ReservedId { field, .. } => Some(*field),
             PayloadError::Size { .. } => None,
+        }
+    }
+
+    /// The reason a receiver counts this refusal under: [`RejectReason::NonFinite`],
+    /// [`RejectReason::OutOfRange`], [`RejectReason::BadQuaternion`], [`RejectReason::BadId`]
+    /// (ids, and the text of a message) or [`RejectReason::Malformed`] (codes, reserved bits,
+    /// counts, sizes).
+    pub fn reason(&self) -> RejectReason {
+        match self {
+            PayloadError::NotFinite { .. } => RejectReason::NonFinite,
+            PayloadError::OutOfRange { .. } => RejectReason::OutOfRange,
+            PayloadError::QuaternionNorm { .. } => RejectReason::BadQuaternion,
+            PayloadError::Id { .. }
+            | PayloadError::UnexpectedId { .. }
+            | PayloadError::ReservedId { .. }
+            | PayloadError::InvalidUtf8 { .. } => RejectReason::BadId,
+            PayloadError::UnknownCode { .. }
+            | PayloadError::Reserved { .. }
+            | PayloadError::TooLarge { .. }
+            | PayloadError::Size { .. } => RejectReason::Malformed,
         }
     }
 
@@ -181,6 +212,10 @@ impl PayloadError {
                 valid_up_to,
             },
             PayloadError::UnexpectedId { field, value } => PayloadError::UnexpectedId {
+                field: f(field),
+                value,
+            },
+            PayloadError::ReservedId { field, value } => PayloadError::ReservedId {
                 field: f(field),
                 value,
             },

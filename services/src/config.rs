@@ -5,7 +5,7 @@
 use gazecal_engine::prior::LabelConfig;
 use gazecal_engine::{ModelChoice, OnlineConfig};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// How a waiting thread wakes up when a sample arrives.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -63,10 +63,64 @@ pub struct ServiceConfig {
     pub align_capacity: usize,
     /// Seconds a silent stream may hold the others back.
     pub align_max_lag_s: f64,
+    /// Bounds on inbound samples beyond their validation: times, rate limit
+    /// per user, samples read per port and round (see [`crate::guard`]).
+    pub input: crate::guard::InputConfig,
     /// How weak labels are produced.
     pub labels: LabelConfig,
     /// Online calibration: N_min, N_max, refit policy, model choice, fit.
     pub online: OnlineConfig,
+    /// Where user calibrations are kept across restarts.
+    pub store: StoreConfig,
+}
+
+/// Where and how user calibrations are kept across restarts (see
+/// `services/src/persist.rs` for the loss window).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StoreConfig {
+    /// Keep calibrations at all; off, a restart starts every user cold.
+    pub enabled: bool,
+    /// The store file; empty: `$XDG_STATE_HOME/gazecal/<prefix>.sqlite`
+    /// (`~/.local/state/gazecal/…` without `XDG_STATE_HOME`).
+    pub path: PathBuf,
+    /// Seconds between commits of changed users: at most this much
+    /// learning is lost when the service is killed.
+    pub flush_interval_s: f64,
+    /// Mode of the store's files: `0o600` owner only; `0o640` lets the
+    /// file's group read it (e.g. for `gazecal users list` by another
+    /// account of that group).
+    pub file_mode: u32,
+    /// Group given the store (name or number); empty: the creator's.
+    pub group: String,
+}
+
+impl Default for StoreConfig {
+    fn default() -> Self {
+        StoreConfig {
+            enabled: true,
+            path: PathBuf::new(),
+            flush_interval_s: 1.0,
+            file_mode: 0o600,
+            group: String::new(),
+        }
+    }
+}
+
+impl StoreConfig {
+    /// The store file for a deployment with service-name `prefix`.
+    pub fn resolve(&self, prefix: &str) -> PathBuf {
+        if !self.path.as_os_str().is_empty() {
+            return self.path.clone();
+        }
+        let base = std::env::var_os("XDG_STATE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/state")))
+            .unwrap_or_else(|| PathBuf::from("."));
+        base.join("gazecal")
+            .join(format!("{}.sqlite", prefix.replace('/', "_")))
+    }
 }
 
 impl Default for ServiceConfig {
@@ -81,11 +135,13 @@ impl Default for ServiceConfig {
             vfoa_threshold_deg: 10.0,
             align_capacity: 65_536,
             align_max_lag_s: 0.5,
+            input: crate::guard::InputConfig::default(),
             labels: LabelConfig::default(),
             online: OnlineConfig {
                 model: ModelChoice::Auto,
                 ..OnlineConfig::default()
             },
+            store: StoreConfig::default(),
         }
     }
 }
@@ -166,8 +222,39 @@ impl ServiceConfig {
         if self.align_capacity == 0 || self.align_max_lag_s.is_nan() || self.align_max_lag_s < 0.0 {
             return Err(invalid("align_capacity", "and align_max_lag_s must be positive"));
         }
+        if let Err((field, problem)) = self.input.check() {
+            return Err(invalid(field, problem));
+        }
+        if self.store.flush_interval_s.is_nan() || self.store.flush_interval_s <= 0.0 {
+            return Err(invalid("store.flush_interval_s", "must be positive"));
+        }
+        if self.store.file_mode & !0o660 != 0 || self.store.file_mode & 0o600 != 0o600 {
+            return Err(invalid(
+                "store.file_mode",
+                "must give the owner read and write and nobody but the group anything (0o600 … 0o660)",
+            ));
+        }
         if self.online.robust.iterations == 0 {
             return Err(invalid("online.robust.iterations", "must be at least 1"));
+        }
+        let warm = &self.online.warm;
+        if warm.tolerance.is_nan() || warm.tolerance < 0.0 {
+            return Err(invalid("online.warm.tolerance", "must be at least 0"));
+        }
+        if !(warm.inlier_share > 0.0 && warm.inlier_share <= 1.0) {
+            return Err(invalid(
+                "online.warm.inlier_share",
+                "must be above 0 and at most 1",
+            ));
+        }
+        if !(warm.miss_probability > 0.0 && warm.miss_probability < 1.0) {
+            return Err(invalid("online.warm.miss_probability", "must be between 0 and 1"));
+        }
+        if warm.full_every == 0 {
+            return Err(invalid("online.warm.full_every", "must be at least 1"));
+        }
+        if warm.max_new_share.is_nan() || warm.max_new_share <= 0.0 {
+            return Err(invalid("online.warm.max_new_share", "must be positive"));
         }
         Ok(())
     }
@@ -200,6 +287,25 @@ align_max_lag_s = 0.5
 [wake]
 policy = "hybrid"
 spin_us = 200
+
+# Inbound samples beyond their validation (refusals are counted per reason:
+# `gazecal watch`, control op stats). Session time t may lag the latest of
+# its stream by max_past_s and lead the latest of any stream by max_future_s
+# (plus the wall time since); a source_timestamp_ns (0 = unknown) may lag the
+# service's clock by max_age_s and lead it by max_ahead_s. Each user may send
+# rate_hz frames per second of session time (0 = no limit; 90 = 3x a 30 Hz
+# estimator) with bursts of `burst`. The IPC thread reads at most
+# drain_per_round samples from a port before turning to the others, and
+# warns about each reason at most every log_interval_s.
+[input]
+max_past_s = 30.0
+max_future_s = 30.0
+max_age_s = 10.0
+max_ahead_s = 1.0
+rate_hz = 90.0
+burst = 30.0
+drain_per_round = 256
+log_interval_s = 1.0
 
 # Weak labels (method.md §3).
 [labels]
@@ -248,6 +354,34 @@ min_spread = 0.05235987755982989
 folds = 3
 margin = 0.05
 rechoose_every = 10
+
+# Warm refits (beyond the paper; the engine's `online` module doc): a refit
+# starts from the previous fit's winning proposal; while its median of
+# squared residuals grew by at most `tolerance`, only enough random
+# proposals follow to find an all-inlier subset with inlier_share inliers
+# except with probability miss_probability (10, 52, 218 for subsets of 1,
+# 3, 5). A full search runs at least every full_every refits and once the
+# samples accepted since the last one are max_new_share of the set.
+# enabled = false: every refit is a full search, as in the paper.
+[online.warm]
+enabled = true
+tolerance = 0.25
+inlier_share = 0.5
+miss_probability = 0.001
+full_every = 10
+max_new_share = 0.25
+
+# User calibrations kept across restarts and returns (README: reliability).
+[store]
+enabled = true
+# Empty: $XDG_STATE_HOME/gazecal/<prefix>.sqlite (~/.local/state/gazecal/…).
+path = ""
+# Seconds between commits of changed users: the most a kill -9 loses.
+flush_interval_s = 1.0
+# 0o600: owner only; 0o640 or 0o660 open it to the file's group.
+file_mode = 0o600
+# Group given the store's directory and files (name or number); empty: yours.
+group = ""
 "#;
 
 #[cfg(test)]
@@ -272,5 +406,19 @@ mod tests {
         assert!(e.contains("capacty"), "{e}");
         let e = ServiceConfig::parse("[wake]\npolicy = \"hybrid\"\nspin_us = 50\n", "x").unwrap();
         assert_eq!(e.wake, WakePolicy::Hybrid { spin_us: 50 });
+        let e = ServiceConfig::parse("[input]\nburst = 0.0\n", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("input.burst"), "{e}");
+        let e = ServiceConfig::parse("[online.warm]\ninlier_share = 1.5\n", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("online.warm.inlier_share"), "{e}");
+        let cold = ServiceConfig::parse("[online.warm]\nenabled = false\n", "x.toml").unwrap();
+        assert!(!cold.online.warm.enabled);
+        assert!(
+            ServiceConfig::default().online.warm.enabled,
+            "the service refits warm by default"
+        );
     }
 }

@@ -25,12 +25,15 @@ pub mod align;
 pub mod calib;
 pub mod config;
 pub mod convert;
+pub mod guard;
 pub mod hot;
 pub mod messages;
+pub mod persist;
 pub mod registry;
 pub mod scene;
+pub mod store;
 
-pub use config::{ServiceConfig, Serving, WakePolicy, DEFAULT_TOML};
+pub use config::{ServiceConfig, Serving, StoreConfig, WakePolicy, DEFAULT_TOML};
 
 use anyhow::Context;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -42,6 +45,26 @@ const RING: usize = 1 << 16;
 
 /// Runs the service until `stop` is set; returns once both threads ended.
 pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
+    let persist = if config.store.enabled {
+        let path = config.store.resolve(&config.prefix);
+        let group = Some(config.store.group.as_str()).filter(|g| !g.is_empty());
+        let persist = persist::Persistence::open(
+            &path,
+            config.store.file_mode,
+            group,
+            config.store.flush_interval_s,
+        )
+        .context("cannot open the calibration store (set [store] enabled = false to run without)")?;
+        tracing::info!(store = %path.display(), "calibrations are kept in the store");
+        Some(persist)
+    } else {
+        tracing::warn!("no calibration store: a restart starts every user cold");
+        None
+    };
+    let known = match &persist {
+        Some(persist) => known_params(persist)?,
+        None => hot::KnownParams::new(),
+    };
     let (mut to_calib, mut inbound) = rtrb::RingBuffer::new(RING);
     let (mut outbound, mut from_calib) = rtrb::RingBuffer::new(RING);
     let calib_config = config.clone();
@@ -49,7 +72,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let calib = std::thread::Builder::new()
         .name("gazecal-calib".into())
         .spawn(move || {
-            let mut state = calib::Calibration::new(calib_config);
+            let mut state = calib::Calibration::with_store(calib_config, persist);
             let started = Instant::now();
             let mut dropped = 0u64;
             let mut send = |message| {
@@ -67,6 +90,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                 state.tick(now, &mut send);
                 if calib_stop.load(Ordering::Relaxed) && inbound.is_empty() {
                     state.flush(&mut send);
+                    state.close_store();
                     break;
                 }
                 if !any {
@@ -77,7 +101,14 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             tracing::info!(?stats, dropped, "calibration thread done");
         })
         .context("cannot start the calibration thread")?;
-    let result = hot::run(&config, &stop, &mut to_calib, &mut from_calib, calib.thread());
+    let result = hot::run(
+        &config,
+        &stop,
+        &mut to_calib,
+        &mut from_calib,
+        calib.thread(),
+        known,
+    );
     stop.store(true, Ordering::Relaxed);
     calib.thread().unpark();
     let joined = calib.join();
@@ -87,4 +118,26 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
         anyhow::bail!("the calibration thread panicked");
     }
     Ok(())
+}
+
+/// Every stored user's model, for the IPC thread (see [`hot::KnownParams`]).
+fn known_params(persist: &persist::Persistence) -> anyhow::Result<hot::KnownParams> {
+    let fits = persist.fits().context("cannot read the stored models")?;
+    let mut known = hot::KnownParams::with_capacity(fits.len() * 2);
+    for (name, fit, generation, samples) in fits {
+        let Ok(id) = gazecal_ipc_types::Id::new(&name) else {
+            tracing::warn!(user = name, "stored user id is not a valid IPC id; skipped");
+            continue;
+        };
+        let mut params = gazecal_ipc_types::ModelParams::identity(id);
+        params.set_rows(fit.rows);
+        params.model = calib::model_code(fit.model).code();
+        params.sample_count = samples.min(u64::from(u32::MAX)) as u32;
+        params.generation = generation;
+        if params.validate().is_ok() {
+            known.insert(*id.as_bytes(), params);
+        }
+    }
+    tracing::info!(users = known.len(), "stored models loaded");
+    Ok(known)
 }
