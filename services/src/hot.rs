@@ -282,7 +282,10 @@ pub fn run(
                     stats.rejects.refuse(r.reason, Stream::Clock, None, &r, now_ns);
                     continue;
                 }
-                clock.advance(code, mark.t, now_ns);
+                // The session clock advances when the mark is forwarded,
+                // after the streams it covers were drained: advanced now, a
+                // sample sent just before the mark (still unread on its own
+                // port) could count as older than its stream's latest time.
                 marks[n_marks] = mark;
                 n_marks += 1;
             }
@@ -414,6 +417,9 @@ pub fn run(
 
         if !cut {
             for mark in &marks[..n_marks] {
+                if let Ok(code) = mark.stream() {
+                    clock.advance(code, mark.t, now_ns);
+                }
                 forward(to_calib, Inbound::Watermark(*mark), &mut stats);
             }
             n_marks = 0;
