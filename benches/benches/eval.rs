@@ -1,13 +1,20 @@
 //! Wall time of `gazecal eval` on a 10-minute four-person meeting (4 users ×
 //! 18 000 frames): every row offline, and online with N_max = 1000 and a
-//! refit every second of session time. Prints the median of a few runs.
+//! refit every second of session time; and of its reading step alone (the
+//! recording reader line by line and parsing ahead on all cores, then
+//! `gazecal eval`'s reading step: reader and session adapter); and online
+//! again with every refit a full search (`--cold-refits`, the in-run
+//! baseline of the warm refits). Prints the median wall and CPU time of a
+//! few runs.
 //!
 //! `cargo bench -p gazecal-benches --bench eval` (`-- --quick` for one run
 //! of each).
 
 use gazecal_engine::RefitPolicy;
+use gazecal_eval::data::collect_recording;
+use gazecal_eval::source::PARSE_AHEAD_LINES;
 use gazecal_eval::{evaluate, EvalConfig, Mode, NoProgress};
-use gazecal_recording::RecordingWriter;
+use gazecal_recording::{RecordingReader, RecordingWriter};
 use gazecal_simulator::{header, simulate, Scenario};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -17,29 +24,68 @@ fn median(mut xs: Vec<f64>) -> f64 {
     xs[xs.len() / 2]
 }
 
-fn time(name: &str, runs: usize, path: &PathBuf, config: &EvalConfig) {
-    let mut walls = Vec::new();
-    let mut phases = Vec::new();
+/// CPU time (user + system, all threads) of this process so far, seconds.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return f64::NAN;
+    }
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
+}
+
+/// Times `step` `runs` times; prints the median wall time, its extremes,
+/// the median CPU time (both cores: up to twice the wall time; less
+/// affected by other load on the machine than the wall time) and what the
+/// last run returned.
+fn time_step(name: &str, runs: usize, mut step: impl FnMut() -> Result<String, String>) {
+    let (mut walls, mut cpus) = (Vec::new(), Vec::new());
+    let mut last = String::new();
     for _ in 0..runs {
-        let started = Instant::now();
-        let evaluation = match evaluate(std::slice::from_ref(path), config, &NoProgress) {
-            Ok(e) => e,
+        let (started, cpu) = (Instant::now(), cpu_seconds());
+        last = match step() {
+            Ok(what) => what,
             Err(e) => {
                 eprintln!("{name}: {e}");
                 std::process::exit(1);
             }
         };
         walls.push(started.elapsed().as_secs_f64());
-        phases = evaluation.report.timings.clone();
+        cpus.push(cpu_seconds() - cpu);
     }
-    let phases: Vec<String> = phases.iter().map(|(p, t)| format!("{p} {t:.3}")).collect();
     println!(
-        "{name:<40} median {:>7.3} s over {runs} runs (min {:.3}, max {:.3}); last run: {}",
+        "{name:<40} median {:>7.3} s over {runs} runs (min {:.3}, max {:.3}), cpu {:.3} s; {last}",
         median(walls.clone()),
         walls.iter().copied().fold(f64::INFINITY, f64::min),
         walls.iter().copied().fold(0.0, f64::max),
-        phases.join(", ")
+        median(cpus),
     );
+}
+
+/// Times `gazecal eval` with `config`; reports the phases of the last run.
+fn time(name: &str, runs: usize, path: &PathBuf, config: &EvalConfig) {
+    time_step(name, runs, || {
+        let evaluation =
+            evaluate(std::slice::from_ref(path), config, &NoProgress).map_err(|e| e.to_string())?;
+        let phases: Vec<String> = (evaluation.report.timings.iter())
+            .map(|(p, t)| format!("{p} {t:.3}"))
+            .collect();
+        Ok(format!("last run: {}", phases.join(", ")))
+    });
+}
+
+/// Reads the recording at `path`, `ahead` lines ahead, and counts its records.
+fn count_records(path: &PathBuf, ahead: usize) -> Result<String, String> {
+    let reader = RecordingReader::open(path)
+        .map_err(|e| e.to_string())?
+        .parse_ahead(ahead);
+    let mut count = 0u64;
+    for record in reader {
+        record.map_err(|e| e.to_string())?;
+        count += 1;
+    }
+    Ok(format!("{count} records"))
 }
 
 fn main() {
@@ -68,6 +114,16 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
     let runs = if quick { 1 } else { 5 };
+    time_step("read: records, line by line", runs, || count_records(&path, 1));
+    time_step("read: records, parsed ahead", runs, || {
+        count_records(&path, PARSE_AHEAD_LINES)
+    });
+    time_step("read: records and session adapter", runs, || {
+        let defaults = EvalConfig::default();
+        let users = collect_recording(&path, defaults.fps, defaults.labels, 0).map_err(|e| e.to_string())?;
+        let labels: usize = users.iter().map(|u| u.weak.len()).sum();
+        Ok(format!("{} users, {labels} weak labels", users.len()))
+    });
     let offline = EvalConfig::default();
     time("eval offline, all rows", runs, &path, &offline);
     let online = EvalConfig {
@@ -84,5 +140,14 @@ fn main() {
         if quick { 1 } else { 3 },
         &path,
         &online,
+    );
+    // The in-run baseline of the warm refits: every refit a full search.
+    let mut cold = online.clone();
+    cold.warm.enabled = false;
+    time(
+        "eval online, as above, cold refits",
+        if quick { 1 } else { 3 },
+        &path,
+        &cold,
     );
 }

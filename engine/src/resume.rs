@@ -4,8 +4,10 @@
 //! cold.
 //!
 //! The state holds the sample set (so learning continues where it stopped),
-//! the fit in use, the automatic choice's memory and the schedule's count of
-//! samples since the last refit. It does not hold the random generator (the
+//! the fit in use (with its winning LMedS proposal, which the next warm
+//! refit starts from), the automatic choice's memory, the warm refits' memory
+//! (refits and accepted samples since the last full search) and the
+//! schedule's count of samples since the last refit. It does not hold the random generator (the
 //! caller owns it and stores it as it likes) nor the time of the last refit:
 //! session time need not continue across a restart, so a resumed calibrator
 //! refits at its first new sample.
@@ -37,6 +39,13 @@ pub struct CalibratorState {
     /// Session time of the last refit (a later time going backwards, as
     /// when a session clock restarts, makes a refit due).
     pub last_refit: Option<f64>,
+    /// Warm refits since the last full LMedS search (the online module's
+    /// warm refits: a full search is due after `full_every`).
+    pub warm_refits: u32,
+    /// [`Self::accepted`] when the last full search ran; 0 (as for a state
+    /// stored before warm refits existed) makes the next refit a full search
+    /// under the default configuration, since every sample counts as new.
+    pub accepted_at_full: u64,
 }
 
 /// Why a stored state cannot be resumed; the caller starts the user cold
@@ -49,7 +58,8 @@ pub enum ResumeError {
         /// Its position in the stored set.
         index: usize,
     },
-    /// The stored fit has non-finite parameters.
+    /// The stored fit has non-finite parameters (or a non-finite winning
+    /// proposal).
     #[error("the stored fit has non-finite parameters")]
     NonFiniteFit,
 }
@@ -66,6 +76,8 @@ impl<R: Rng> OnlineCalibrator<R> {
             size_at_choice: self.selector.size_at_choice,
             new_samples: self.schedule.new_samples,
             last_refit: self.schedule.last_refit,
+            warm_refits: self.warm_refits,
+            accepted_at_full: self.accepted_at_full,
         }
     }
 
@@ -74,7 +86,10 @@ impl<R: Rng> OnlineCalibrator<R> {
     /// samples than were stored, the first `nmax` are kept (the set's
     /// order is random, so this is a uniform subset).
     pub fn resume(config: OnlineConfig, rng: R, state: &CalibratorState) -> Result<Self, ResumeError> {
-        if state.current.is_some_and(|fit| !fit.params.is_finite()) {
+        if state
+            .current
+            .is_some_and(|fit| !fit.params.is_finite() || !fit.proposal.is_finite())
+        {
             return Err(ResumeError::NonFiniteFit);
         }
         let mut set = OnlineSet::new(config.nmax);
@@ -105,6 +120,8 @@ impl<R: Rng> OnlineCalibrator<R> {
             selector,
             rng,
             scratch: FitScratch::new(),
+            warm_refits: state.warm_refits,
+            accepted_at_full: state.accepted_at_full,
         })
     }
 
@@ -118,9 +135,10 @@ impl<R: Rng> OnlineCalibrator<R> {
 mod tests {
     use super::*;
     use crate::geometry::angles;
+    use crate::online::ModelChoice;
     use crate::seeded_rng;
     use crate::synth::{scene, scene_samples, SceneSpec};
-    use crate::Params;
+    use crate::{Fit, Params};
 
     fn samples() -> Vec<Sample> {
         let d = |x: f64| x.to_radians();
@@ -174,6 +192,65 @@ mod tests {
         assert_eq!(original.state(), resumed.state());
     }
 
+    /// Feeds `samples` from index `from` on, refitting when due; returns
+    /// every refit's outcome.
+    fn run<R: Rng>(
+        calibrator: &mut OnlineCalibrator<R>,
+        samples: &[Sample],
+        from: usize,
+    ) -> Vec<Option<Result<Fit, crate::FitError>>> {
+        samples
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                calibrator.add_sample(*s).unwrap();
+                calibrator.refit_if_due((from + i) as f64 / 30.0)
+            })
+            .collect()
+    }
+
+    /// With warm refits (the default), the warm-refit memory travels in the
+    /// state: a resumed calibrator makes the same warm and full searches as
+    /// one that never stopped, for a fixed model and the automatic choice.
+    /// Without that memory (as before warm refits were stored) it does not,
+    /// so the comparison can fail.
+    #[test]
+    fn resumed_calibrator_continues_warm_refits_identically() {
+        let all = samples();
+        for model in [ModelChoice::Fixed(ModelKind::LinGazeReg), ModelChoice::Auto] {
+            let config = OnlineConfig {
+                nmax: Some(1000),
+                model,
+                ..OnlineConfig::default()
+            };
+            assert!(config.warm.enabled, "warm refits are the default");
+            let (first, rest) = all.split_at(500);
+            let mut original = OnlineCalibrator::new(config, seeded_rng(3));
+            let before = run(&mut original, first, 0);
+            let warm_before = before.iter().flatten().flatten().filter(|f| f.warm).count();
+            assert!(warm_before > 0, "{model:?}: no warm refit before the stop");
+            let state = original.state();
+            assert!(state.warm_refits > 0 || state.accepted_at_full > 0);
+            let rng = original.rng().clone();
+            let mut resumed = OnlineCalibrator::resume(config, rng.clone(), &state).unwrap();
+            assert_eq!(resumed.state(), state);
+            let expected = run(&mut original, rest, 500);
+            let warm_after = expected.iter().flatten().flatten().filter(|f| f.warm).count();
+            assert!(warm_after > 0, "{model:?}: no warm refit after the stop");
+            assert_eq!(run(&mut resumed, rest, 500), expected, "{model:?}");
+            assert_eq!(original.state(), resumed.state());
+
+            // The same state without the warm memory continues differently.
+            let forgetful = CalibratorState {
+                warm_refits: 0,
+                accepted_at_full: 0,
+                ..state.clone()
+            };
+            let mut cold = OnlineCalibrator::resume(config, rng, &forgetful).unwrap();
+            assert_ne!(run(&mut cold, rest, 500), expected, "{model:?}");
+        }
+    }
+
     #[test]
     fn refuses_non_finite_state_and_trims_to_capacity() {
         let config = OnlineConfig {
@@ -189,6 +266,8 @@ mod tests {
             size_at_choice: 0,
             new_samples: 3,
             last_refit: None,
+            warm_refits: 0,
+            accepted_at_full: 0,
         };
         let resumed = OnlineCalibrator::resume(config, seeded_rng(0), &state).unwrap();
         assert_eq!(resumed.set().len(), 50);

@@ -237,6 +237,25 @@ impl ServiceConfig {
         if self.online.robust.iterations == 0 {
             return Err(invalid("online.robust.iterations", "must be at least 1"));
         }
+        let warm = &self.online.warm;
+        if warm.tolerance.is_nan() || warm.tolerance < 0.0 {
+            return Err(invalid("online.warm.tolerance", "must be at least 0"));
+        }
+        if !(warm.inlier_share > 0.0 && warm.inlier_share <= 1.0) {
+            return Err(invalid(
+                "online.warm.inlier_share",
+                "must be above 0 and at most 1",
+            ));
+        }
+        if !(warm.miss_probability > 0.0 && warm.miss_probability < 1.0) {
+            return Err(invalid("online.warm.miss_probability", "must be between 0 and 1"));
+        }
+        if warm.full_every == 0 {
+            return Err(invalid("online.warm.full_every", "must be at least 1"));
+        }
+        if warm.max_new_share.is_nan() || warm.max_new_share <= 0.0 {
+            return Err(invalid("online.warm.max_new_share", "must be positive"));
+        }
         Ok(())
     }
 }
@@ -336,6 +355,22 @@ folds = 3
 margin = 0.05
 rechoose_every = 10
 
+# Warm refits (beyond the paper; the engine's `online` module doc): a refit
+# starts from the previous fit's winning proposal; while its median of
+# squared residuals grew by at most `tolerance`, only enough random
+# proposals follow to find an all-inlier subset with inlier_share inliers
+# except with probability miss_probability (10, 52, 218 for subsets of 1,
+# 3, 5). A full search runs at least every full_every refits and once the
+# samples accepted since the last one are max_new_share of the set.
+# enabled = false: every refit is a full search, as in the paper.
+[online.warm]
+enabled = true
+tolerance = 0.25
+inlier_share = 0.5
+miss_probability = 0.001
+full_every = 10
+max_new_share = 0.25
+
 # User calibrations kept across restarts and returns (README: reliability).
 [store]
 enabled = true
@@ -375,5 +410,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("input.burst"), "{e}");
+        let e = ServiceConfig::parse("[online.warm]\ninlier_share = 1.5\n", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("online.warm.inlier_share"), "{e}");
+        let cold = ServiceConfig::parse("[online.warm]\nenabled = false\n", "x.toml").unwrap();
+        assert!(!cold.online.warm.enabled);
+        assert!(
+            ServiceConfig::default().online.warm.enabled,
+            "the service refits warm by default"
+        );
     }
 }

@@ -28,8 +28,14 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// Version of the stored state's encoding; a row of another version is
-/// refused (named in the error), never misread.
-pub const STATE_VERSION: u32 = 1;
+/// refused (named in the error), never misread. Version 2 added
+/// [`StoredUser::warm`]; a version-1 row still loads, without it
+/// ([`Store::load`]).
+pub const STATE_VERSION: u32 = 2;
+
+/// The oldest state version [`Store::load`] reads: version 1 is version 2
+/// without the trailing [`StoredUser::warm`].
+const OLDEST_STATE_VERSION: u32 = 1;
 
 /// Version of the table layout, kept in the `meta` table.
 const SCHEMA_VERSION: &str = "1";
@@ -49,6 +55,22 @@ pub struct StoredFit {
     pub median_sq_residual: [f64; 2],
     /// Degenerate subsets skipped.
     pub degenerate_subsets: u32,
+}
+
+/// The warm refits' memory of one user (see the engine's `online` module):
+/// what the next refit starts from, so that a resumed user refits exactly as
+/// if the service had never stopped. Kept out of [`StoredFit`], whose
+/// encoding is also stored alone (the `fit` column) and stays as it was.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StoredWarm {
+    /// The fit's winning LMedS proposal, rows as in [`StoredFit::rows`].
+    pub proposal: [[f64; 5]; 2],
+    /// The fit was a warm refit.
+    pub warm_fit: bool,
+    /// Warm refits since the last full search.
+    pub warm_refits: u32,
+    /// Samples accepted when the last full search ran.
+    pub accepted_at_full: u64,
 }
 
 /// One stored calibration sample; the label is an index into
@@ -103,6 +125,10 @@ pub struct StoredUser {
     pub samples: Vec<StoredSample>,
     /// The generator.
     pub rng: StoredRng,
+    /// The warm refits' memory; `None` in a version-1 row (the user's next
+    /// refit is then a full search, and a warm refit starts from the final
+    /// fit). Last, so that a version-1 encoding is this one without it.
+    pub warm: Option<StoredWarm>,
 }
 
 /// One line of [`Store::list`].
@@ -396,14 +422,23 @@ impl Store {
             id: id.to_owned(),
             problem,
         };
-        let user: StoredUser =
-            postcard::from_bytes(&blob).map_err(|e| corrupt(format!("cannot decode: {e}")))?;
-        if user.version != STATE_VERSION {
+        // The version comes first; it decides how the rest is read.
+        let (version, _) = postcard::take_from_bytes::<u32>(&blob)
+            .map_err(|e| corrupt(format!("cannot decode the version: {e}")))?;
+        if !(OLDEST_STATE_VERSION..=STATE_VERSION).contains(&version) {
             return Err(corrupt(format!(
-                "state version {}, this build reads {STATE_VERSION}",
-                user.version
+                "state version {version}, this build reads {OLDEST_STATE_VERSION} to {STATE_VERSION}"
             )));
         }
+        let mut blob = blob;
+        if version == 1 {
+            // Version 1 lacks the trailing `warm`: postcard encodes structs
+            // as their fields in order and `None` as the single byte 0.
+            blob.push(0);
+        }
+        let mut user: StoredUser =
+            postcard::from_bytes(&blob).map_err(|e| corrupt(format!("cannot decode: {e}")))?;
+        user.version = STATE_VERSION;
         if user.id != id {
             return Err(corrupt(format!("row holds the state of `{}`", user.id)));
         }
@@ -547,6 +582,12 @@ impl StoredUser {
                 median_sq_residual: f.median_sq_residual,
                 degenerate_subsets: f.degenerate_subsets,
             }),
+            warm: Some(StoredWarm {
+                proposal: state.current.map_or([[0.0; 5]; 2], |f| f.proposal.to_rows()),
+                warm_fit: state.current.is_some_and(|f| f.warm),
+                warm_refits: state.warm_refits,
+                accepted_at_full: state.accepted_at_full,
+            }),
             chosen: state.chosen,
             refits_since_choice: state.refits_since_choice,
             size_at_choice: state.size_at_choice as u64,
@@ -583,12 +624,16 @@ impl StoredUser {
                 n_inliers: f.n_inliers.map(|n| n as usize),
                 median_sq_residual: f.median_sq_residual,
                 degenerate_subsets: f.degenerate_subsets,
+                proposal: Params::from_rows(self.warm.map_or(f.rows, |w| w.proposal)),
+                warm: self.warm.is_some_and(|w| w.warm_fit),
             }),
             chosen: self.chosen,
             refits_since_choice: self.refits_since_choice,
             size_at_choice: self.size_at_choice as usize,
             new_samples: self.new_samples,
             last_refit: self.last_refit,
+            warm_refits: self.warm.map_or(0, |w| w.warm_refits),
+            accepted_at_full: self.warm.map_or(0, |w| w.accepted_at_full),
         }
     }
 }
@@ -629,7 +674,96 @@ mod tests {
                 stream: 0,
                 word_pos: 123_456,
             },
+            warm: Some(StoredWarm {
+                proposal: [[0.91, 0.0, 0.0, 0.0, 0.04], [0.0, 1.09, 0.0, 0.0, -0.02]],
+                warm_fit: true,
+                warm_refits: 3,
+                accepted_at_full: n as u64 + 5,
+            }),
         }
+    }
+
+    /// The version-1 layout, written out here independently of
+    /// [`StoredUser`]: what a store written before warm refits holds.
+    #[derive(Serialize)]
+    struct StoredUserV1 {
+        version: u32,
+        id: String,
+        generation: u64,
+        updated_unix_ms: u64,
+        fit: Option<StoredFit>,
+        chosen: Option<(ModelKind, ChoiceReason)>,
+        refits_since_choice: u32,
+        size_at_choice: u64,
+        new_samples: u32,
+        last_refit: Option<f64>,
+        accepted: u64,
+        labels: Vec<String>,
+        samples: Vec<StoredSample>,
+        rng: StoredRng,
+    }
+
+    /// A row written by a version-1 build still loads: everything it held
+    /// is read back, without the warm memory, and the calibrator it gives
+    /// starts warm refits from the final fit after a full search. A row of
+    /// a version this build does not know is refused by name.
+    #[test]
+    fn version_1_rows_load_without_warm_memory() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut store = Store::open(&dir.path().join("store.sqlite"), 0o600).unwrap();
+        let now = user("ann", 6);
+        let v1 = StoredUserV1 {
+            version: 1,
+            id: now.id.clone(),
+            generation: now.generation,
+            updated_unix_ms: now.updated_unix_ms,
+            fit: now.fit,
+            chosen: now.chosen,
+            refits_since_choice: now.refits_since_choice,
+            size_at_choice: now.size_at_choice,
+            new_samples: now.new_samples,
+            last_refit: now.last_refit,
+            accepted: now.accepted,
+            labels: now.labels.clone(),
+            samples: now.samples.clone(),
+            rng: now.rng,
+        };
+        let insert = |store: &Store, id: &str, blob: Vec<u8>| {
+            store
+                .conn
+                .execute(
+                    "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
+                     VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
+                    params![id, blob],
+                )
+                .unwrap();
+        };
+        insert(&store, "ann", postcard::to_allocvec(&v1).unwrap());
+        let loaded = store.load("ann").unwrap().unwrap();
+        assert_eq!(
+            loaded,
+            StoredUser {
+                warm: None,
+                ..now.clone()
+            }
+        );
+        let state = loaded.to_state(|_| TargetId(0));
+        let fit = state.current.unwrap();
+        assert_eq!(fit.proposal, fit.params);
+        assert!(!fit.warm);
+        assert_eq!((state.warm_refits, state.accepted_at_full), (0, 0));
+
+        let v3 = StoredUserV1 {
+            version: 3,
+            id: "bob".into(),
+            ..v1
+        };
+        insert(&store, "bob", postcard::to_allocvec(&v3).unwrap());
+        let e = store.load("bob").unwrap_err().to_string();
+        assert!(e.contains("user bob") && e.contains("state version 3"), "{e}");
+        // Rewritten, the version-1 user is stored as the current version.
+        store.save([&loaded]).unwrap();
+        assert_eq!(store.load("ann").unwrap(), Some(loaded));
     }
 
     #[test]
@@ -715,6 +849,64 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("no group named"), "{e}");
+    }
+
+    /// A calibrator with warm refits (the service's default), stored in a
+    /// real store file, loaded and resumed with its generator's position,
+    /// refits exactly as the one that never stopped — warm refits included.
+    #[test]
+    fn a_stored_warm_calibrator_continues_exactly() {
+        use crate::persist::{rng_from, rng_state};
+        use gazecal_engine::synth::{scene, scene_samples, SceneSpec};
+        use gazecal_engine::{seeded_rng, OnlineCalibrator, OnlineConfig};
+        let d = |x: f64| x.to_radians();
+        let spec = SceneSpec {
+            targets: vec![
+                gazecal_engine::angles(d(-20.0), 0.0),
+                gazecal_engine::angles(d(15.0), d(5.0)),
+                gazecal_engine::angles(0.0, d(-10.0)),
+            ],
+            frames: 900,
+            params: Params {
+                a: nalgebra::Matrix2::new(0.9, 0.0, 0.0, 1.1),
+                b: nalgebra::Matrix2::zeros(),
+                c: nalgebra::Vector2::new(d(3.0), d(-2.0)),
+            },
+            aversion: 0.1,
+            head_follow: 0.3,
+            noise: d(1.5),
+            label_precision: 0.8,
+            labelled: 1.0,
+        };
+        let samples: Vec<Sample> = scene_samples(&scene(&spec, &mut seeded_rng(11))).iter().collect();
+        let config = OnlineConfig::default();
+        assert!(config.warm.enabled);
+        let feed = |cal: &mut OnlineCalibrator<gazecal_engine::EngineRng>, from: usize, to: usize| {
+            (from..to)
+                .map(|i| {
+                    cal.add_sample(samples[i]).unwrap();
+                    cal.refit_if_due(i as f64 / 30.0)
+                })
+                .collect::<Vec<_>>()
+        };
+        let mut original = OnlineCalibrator::new(config, seeded_rng(5));
+        feed(&mut original, 0, 500);
+
+        let dir = tempfile::tempdir().unwrap();
+        let mut store = Store::open(&dir.path().join("store.sqlite"), 0o600).unwrap();
+        let name = |id: TargetId| ["t0", "t1", "t2", "t3"][id.0 as usize % 4];
+        let stored = StoredUser::from_state("ann", &original.state(), 7, rng_state(original.rng()), 0, name);
+        store.save([&stored]).unwrap();
+        let loaded = store.load("ann").unwrap().unwrap();
+        assert!(loaded.warm.is_some());
+        let state = loaded.to_state(|n| TargetId(n[1..].parse().unwrap()));
+        assert_eq!(state, original.state());
+        let mut resumed = OnlineCalibrator::resume(config, rng_from(&loaded.rng), &state).unwrap();
+
+        let expected = feed(&mut original, 500, samples.len());
+        let warm = expected.iter().flatten().flatten().filter(|f| f.warm).count();
+        assert!(warm > 0, "warm refits after the restart");
+        assert_eq!(feed(&mut resumed, 500, samples.len()), expected);
     }
 
     #[test]
