@@ -22,8 +22,8 @@ use gazecal_eval::session::{LabelSource, SessionAdapter, SessionSink};
 use gazecal_ipc_types::{
     Action, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id, ModelCode,
     ModelParams, Payload, PayloadError, SpeechEvent, TargetOp, TargetUpdate, VfoaKind, Watermark,
-    CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, GAZE_FLAG_BLINK, MESSAGE_LEN, POSITION_BOUND,
-    QUATERNION_NORM_TOLERANCE, RESERVED_TARGET_ID, USER_PAGE_LEN,
+    CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, GAZE_FLAG_BLINK, MESSAGE_LEN, PARAM_BOUND,
+    POSITION_BOUND, QUATERNION_NORM_TOLERANCE, RESERVED_TARGET_ID, USER_PAGE_LEN,
 };
 use gazecal_recording::{Header, Record, RecordingWriter};
 use gazecal_service::convert::{action_record, gaze_record, speech_record, target_record};
@@ -272,7 +272,7 @@ fn corrected_gaze(c: &CorrectedGaze) {
 
 fn model_params(p: &ModelParams) {
     assert!(id_ok(&p.user) && p.model().is_ok() && time_ok(p.t_fit));
-    assert!(p.params.iter().all(|x| x.is_finite()));
+    assert!(p.params.iter().all(|x| x.abs() <= PARAM_BOUND));
     let engine = Params::from_rows(p.rows());
     assert!(engine.is_finite());
     assert_eq!(

@@ -12,6 +12,11 @@ pub const POSITION_BOUND: f64 = 1e3;
 /// `"aversion"` is the VFOA of looking at no known target, so a recording refuses a target of
 /// that name, and so does [`TargetUpdate::validate`].
 pub const RESERVED_TARGET_ID: &str = "aversion";
+/// Largest allowed absolute value of a calibration parameter ([`ModelParams::params`]). A
+/// fitted gain or offset is of order 1 (angles in radians); the bound keeps every correction
+/// of an in-range gaze finite (|A g + B h + c| ≤ 4·10⁶·π + 10⁶), where merely finite
+/// parameters could overflow to infinity.
+pub const PARAM_BOUND: f64 = 1e6;
 /// Allowed deviation of a quaternion's norm from 1.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 0.01;
 
@@ -19,6 +24,7 @@ const YAW_RANGE: &str = "[−π, π]";
 const PITCH_RANGE: &str = "[−π/2, π/2]";
 const TIME_RANGE: &str = "[0, ∞)";
 const POSITION_RANGE: &str = "[−1000, 1000]";
+const PARAM_RANGE: &str = "[−10⁶, 10⁶]";
 
 /// One field of a payload's byte layout, as generated from the struct definition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -831,7 +837,7 @@ impl ModelParams {
         required_id(Field::new("user"), &self.user)?;
         self.model()?;
         for (i, &p) in self.params.iter().enumerate() {
-            finite(Field::at("params", i), p)?;
+            in_range(Field::at("params", i), p, -PARAM_BOUND, PARAM_BOUND, PARAM_RANGE)?;
         }
         time("t_fit", self.t_fit)
     }

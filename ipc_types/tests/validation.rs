@@ -558,6 +558,13 @@ fn model_params_apply_and_validate() {
     let mut bad = p;
     bad.params[7] = f64::NAN;
     assert_eq!(refused(bad, "params[7]"), "params[7]: NaN is not finite");
+    // Finite but huge: a correction with it could overflow to infinity.
+    bad.params[7] = 1e300;
+    refused(bad, "params[7]");
+    bad.params[7] = -PARAM_BOUND;
+    bad.validate().unwrap();
+    bad.params[7] = PARAM_BOUND * (1.0 + 1e-12);
+    refused(bad, "params[7]");
     refused(ModelParams { model: 6, ..p }, "model");
     refused(ModelParams { user: Id::EMPTY, ..p }, "user");
     refused(ModelParams { t_fit: -1.0, ..p }, "t_fit");
