@@ -170,6 +170,9 @@ struct Outlets {
     clock: Option<Outlet<Watermark>>,
     /// The streams this process publishes, for its watermarks.
     streams: &'static [StreamCode],
+    /// Who speaks, per the recording's speech records (sent or skipped
+    /// late), repeated while they speak (see [`Outlets::wait_until`]).
+    speakers: SpeakerRepeat,
 }
 
 impl Outlets {
@@ -195,6 +198,10 @@ impl Outlets {
             speech: None,
             actions: None,
             clock: None,
+            speakers: SpeakerRepeat::new(match (role, args.speed == 0.0) {
+                (Role::Context, false) => args.repeat_speakers_ms.saturating_mul(1_000_000),
+                _ => 0,
+            }),
             streams: match role {
                 Role::Estimator => &[StreamCode::Gaze],
                 Role::Scene => &[StreamCode::Targets],
@@ -233,6 +240,55 @@ impl Outlets {
         Ok(())
     }
 
+    /// Follows an own record skipped as late: who speaks is the recording's
+    /// state, sent or not.
+    fn skipped(&mut self, payload: &Outgoing) {
+        if let (Outgoing::Speech(event), Some(_)) = (payload, &self.speech) {
+            self.speakers.observe(event);
+        }
+    }
+
+    /// True while someone speaks whose repeats are due now and then.
+    fn repeating(&self) -> bool {
+        self.speech.is_some() && !self.speakers.speakers().is_empty()
+    }
+
+    /// Waits until session time `t` is due, this process's streams marked
+    /// complete up to `marked`; returns the "still speaking" repeats sent.
+    /// Meanwhile it repeats the watermark as a heartbeat — a silent stream
+    /// stays known to be alive (and complete up to its mark), so the service
+    /// keeps waiting for its next record instead of giving up on it after
+    /// its alignment lag — and sends the repeats that are due
+    /// ([`SpeakerRepeat`]).
+    fn wait_until(&mut self, node: &IpcNode, pacer: &Pacer, t: f64, marked: Option<f64>) -> Result<u64> {
+        let mut repeated = 0;
+        loop {
+            let wait = pacer.wait_for(t);
+            if let Some(speech) = &mut self.speech {
+                // Stamped with the present, but after what this stream has
+                // marked complete (marks run ahead: the file says nothing of
+                // ours comes before the next record) and not after `t`, so
+                // the stream stays in time order and true to its marks.
+                let now = monotonic_ns();
+                let stamp = pacer
+                    .session_time(now)
+                    .max(marked.map_or(f64::NEG_INFINITY, f64::next_up))
+                    .min(t);
+                for event in self.speakers.due(now, stamp) {
+                    speech.send(node, || event)?;
+                    repeated += 1;
+                }
+            }
+            if wait.is_zero() {
+                return Ok(repeated);
+            }
+            node.wait(wait.min(HEARTBEAT)).context("interrupted")?;
+            if let (true, Some(m)) = (wait > HEARTBEAT, marked) {
+                self.mark(node, m)?;
+            }
+        }
+    }
+
     /// Sends `payload` if this process publishes its stream; `Ok(false)` if not.
     fn send(&mut self, node: &IpcNode, payload: Outgoing, sequence: &mut u64) -> Result<bool> {
         match payload {
@@ -251,7 +307,10 @@ impl Outlets {
                 None => return Ok(false),
             },
             Outgoing::Speech(p) => match &mut self.speech {
-                Some(o) => drop(o.send(node, || p)?),
+                Some(o) => {
+                    self.speakers.observe(&p);
+                    o.send(node, || p)?;
+                }
                 None => return Ok(false),
             },
             Outgoing::Action(p) => match &mut self.actions {
@@ -351,11 +410,6 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
 
     let mut summary = Summary::default();
     let mut sequence = 0u64;
-    let repeat_ns = match (role, pacer.is_unpaced()) {
-        (Role::Context, false) => args.repeat_speakers_ms.saturating_mul(1_000_000),
-        _ => 0,
-    };
-    let mut speakers = SpeakerRepeat::new(repeat_ns);
     // Watermarks: the file is in time order, so once a record at a later
     // time is read, every record of the earlier times has been read — and
     // this process's own have been sent. Before each own record (which may
@@ -379,10 +433,7 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         match payload {
             Ok(None) => summary.ignored += 1,
             Ok(Some(payload)) if is_late(&pacer, payload.t(), args.skip_late_ms) => {
-                // Who speaks is the recording's state, sent or not.
-                if let Outgoing::Speech(event) = &payload {
-                    speakers.observe(event);
-                }
+                outlets.skipped(&payload);
                 summary.skipped_late += 1;
             }
             Ok(Some(payload)) => {
@@ -390,18 +441,7 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
                     outlets.mark(&node, t)?;
                     marked = Some(t);
                 }
-                let mut waiting = Waiting {
-                    node: &node,
-                    pacer: &pacer,
-                    outlets: &mut outlets,
-                    speakers: &mut speakers,
-                    sequence: &mut sequence,
-                    summary: &mut summary,
-                };
-                waiting.until(payload.t(), marked)?;
-                if let Outgoing::Speech(event) = &payload {
-                    speakers.observe(event);
-                }
+                summary.repeated += outlets.wait_until(&node, &pacer, payload.t(), marked)?;
                 if outlets.send(&node, payload, &mut sequence)? {
                     summary.sent += 1;
                 }
@@ -420,16 +460,8 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         outlets.mark(&node, current)?;
         // Whoever still speaks at the end of the file speaks until its last
         // instant: their repeats go on until then.
-        if !speakers.speakers().is_empty() {
-            let mut waiting = Waiting {
-                node: &node,
-                pacer: &pacer,
-                outlets: &mut outlets,
-                speakers: &mut speakers,
-                sequence: &mut sequence,
-                summary: &mut summary,
-            };
-            waiting.until(current, Some(current))?;
+        if outlets.repeating() {
+            summary.repeated += outlets.wait_until(&node, &pacer, current, Some(current))?;
         }
     }
     outlets.wait_until_read(&node, Duration::from_millis(args.stall_timeout_ms))?;
@@ -448,55 +480,6 @@ pub fn run(role: Role, args: &PublisherArgs) -> Result<Summary> {
         "replay done"
     );
     Ok(summary)
-}
-
-/// A publisher waiting for session time to come, with what it sends meanwhile.
-struct Waiting<'a> {
-    node: &'a IpcNode,
-    pacer: &'a Pacer,
-    outlets: &'a mut Outlets,
-    speakers: &'a mut SpeakerRepeat,
-    sequence: &'a mut u64,
-    summary: &'a mut Summary,
-}
-
-impl Waiting<'_> {
-    /// Waits until session time `t` is due, this process's streams marked
-    /// complete up to `marked`. Meanwhile it repeats the watermark as a
-    /// heartbeat — a silent stream stays known to be alive (and complete up
-    /// to its mark), so the service keeps waiting for its next record instead
-    /// of giving up on it after its alignment lag — and repeats who speaks
-    /// when that is due ([`SpeakerRepeat`]).
-    fn until(&mut self, t: f64, marked: Option<f64>) -> Result<()> {
-        loop {
-            let wait = self.pacer.wait_for(t);
-            // Repeats are stamped with the present, but after what this
-            // stream has marked complete (marks run ahead: the file says
-            // nothing of ours comes before the next record) and not after
-            // `t`, so the stream stays in time order and true to its marks.
-            let now = monotonic_ns();
-            let stamp = self
-                .pacer
-                .session_time(now)
-                .max(marked.map_or(f64::NEG_INFINITY, f64::next_up))
-                .min(t);
-            for event in self.speakers.due(now, stamp) {
-                if self
-                    .outlets
-                    .send(self.node, Outgoing::Speech(event), self.sequence)?
-                {
-                    self.summary.repeated += 1;
-                }
-            }
-            if wait.is_zero() {
-                return Ok(());
-            }
-            self.node.wait(wait.min(HEARTBEAT)).context("interrupted")?;
-            if let (true, Some(m)) = (wait > HEARTBEAT, marked) {
-                self.outlets.mark(self.node, m)?;
-            }
-        }
-    }
 }
 
 /// True when session time `t` was due more than `skip_late_ms` ago (never without the option or

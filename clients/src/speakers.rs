@@ -32,12 +32,13 @@ impl SpeakerRepeat {
     }
 
     /// Follows a speech event of the recording (sent, or skipped because it
-    /// was late: the state is the recording's either way).
+    /// was late: the state is the recording's either way); a repeat changes
+    /// nothing.
     pub fn observe(&mut self, event: &SpeechEvent) {
         let known = self.speakers.iter().position(|id| *id == event.id);
-        match (event.speaking == 1, known) {
-            (true, None) => self.speakers.push(event.id),
-            (false, Some(i)) => {
+        match (event.speaking, known) {
+            (1, None) => self.speakers.push(event.id),
+            (0, Some(i)) => {
                 self.speakers.swap_remove(i);
             }
             _ => {}
@@ -108,6 +109,9 @@ mod tests {
         assert_eq!(names(r.due(1005 * MS, 2.5)), [("ben".to_owned(), 2.5)]);
         r.observe(&event("ben", false));
         r.observe(&event("carl", false)); // stopping who never started: no change
+        let mut repeat = event("ben", true);
+        repeat.speaking = SpeechEvent::STILL_SPEAKING;
+        r.observe(&repeat); // a repeat of someone who stopped: no change
         assert!(names(r.due(5000 * MS, 9.0)).is_empty(), "nobody speaks any more");
     }
 

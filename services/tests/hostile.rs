@@ -699,18 +699,11 @@ fn publisher_child() {
             std::thread::sleep(Duration::from_nanos(due - now));
         }
         for (i, &user) in ids.iter().enumerate() {
+            let sequence = k * ids.len() as u64 + i as u64 + 1;
             gaze.publisher
                 .send_copy(GazeFrame {
-                    t,
                     source_timestamp_ns: monotonic_ns(),
-                    sequence: k * ids.len() as u64 + i as u64 + 1,
-                    user,
-                    eye: [0.0, 1.2, 0.0],
-                    head_rot: [1.0, 0.0, 0.0, 0.0],
-                    gaze: [0.1, -0.05],
-                    head: [0.0, 0.0],
-                    flags: 0,
-                    reserved: 0,
+                    ..common::still_frame(user, t, sequence)
                 })
                 .unwrap();
         }

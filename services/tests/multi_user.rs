@@ -16,18 +16,7 @@ use std::collections::HashSet;
 use std::time::{Duration, Instant};
 
 fn frame(user: &str, t: f64, sequence: u64) -> GazeFrame {
-    GazeFrame {
-        t,
-        source_timestamp_ns: 0,
-        sequence,
-        user: Id::new(user).unwrap(),
-        eye: [0.0, 1.2, 0.0],
-        head_rot: [1.0, 0.0, 0.0, 0.0],
-        gaze: [0.1, -0.05],
-        head: [0.0, 0.0],
-        flags: 0,
-        reserved: 0,
-    }
+    common::still_frame(Id::new(user).unwrap(), t, sequence)
 }
 
 fn user(k: usize) -> String {

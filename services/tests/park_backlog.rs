@@ -4,6 +4,8 @@
 //! them is parked — written and freed — at a later flush, none is kept for
 //! good.
 
+mod common;
+
 use gazecal_ipc_types::{GazeFrame, Id};
 use gazecal_service::calib::Calibration;
 use gazecal_service::messages::Inbound;
@@ -15,18 +17,7 @@ use std::time::{Duration, Instant};
 const USERS: u32 = 40;
 
 fn frame(user: Id, t: f64) -> GazeFrame {
-    GazeFrame {
-        t,
-        source_timestamp_ns: 0,
-        sequence: 0,
-        user,
-        eye: [0.0, 1.2, 0.0],
-        head_rot: [1.0, 0.0, 0.0, 0.0],
-        gaze: [0.1, -0.05],
-        head: [0.0, 0.0],
-        flags: 0,
-        reserved: 0,
-    }
+    common::still_frame(user, t, 0)
 }
 
 #[test]

@@ -12,6 +12,23 @@ use std::time::{Duration, Instant};
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
+/// A valid gaze frame of `user` at session time `t`: straight head 1.2 m
+/// up, a fixed gaze, sequence `sequence`, no source timestamp.
+pub fn still_frame(user: gazecal_ipc_types::Id, t: f64, sequence: u64) -> gazecal_ipc_types::GazeFrame {
+    gazecal_ipc_types::GazeFrame {
+        t,
+        source_timestamp_ns: 0,
+        sequence,
+        user,
+        eye: [0.0, 1.2, 0.0],
+        head_rot: [1.0, 0.0, 0.0, 0.0],
+        gaze: [0.1, -0.05],
+        head: [0.0, 0.0],
+        flags: 0,
+        reserved: 0,
+    }
+}
+
 /// A service prefix no other test (or earlier run) uses.
 pub fn unique_prefix(tag: &str) -> String {
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
