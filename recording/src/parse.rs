@@ -10,7 +10,7 @@ use crate::error::Problem;
 use crate::record::Header;
 use crate::validate::Failure;
 
-type Object = Map<String, Value>;
+pub(crate) type Object = Map<String, Value>;
 
 /// The JSON type name of a value, for messages.
 pub(crate) fn json_type(value: &Value) -> &'static str {
@@ -24,26 +24,26 @@ pub(crate) fn json_type(value: &Value) -> &'static str {
     }
 }
 
-fn wrong(field: &str, expected: &'static str, found: &Value) -> Failure {
+pub(crate) fn wrong(field: &str, expected: &'static str, found: &Value) -> Failure {
     let found = json_type(found);
     (field.to_string(), Problem::WrongType { expected, found })
 }
 
-fn required<'a>(obj: &'a Object, field: &str) -> Result<&'a Value, Failure> {
+pub(crate) fn required<'a>(obj: &'a Object, field: &str) -> Result<&'a Value, Failure> {
     obj.get(field)
         .ok_or_else(|| (field.to_string(), Problem::Missing))
 }
 
 /// An optional field: absent and `null` are `None`.
-fn optional<'a>(obj: &'a Object, field: &str) -> Option<&'a Value> {
+pub(crate) fn optional<'a>(obj: &'a Object, field: &str) -> Option<&'a Value> {
     obj.get(field).filter(|v| !v.is_null())
 }
 
-fn as_str<'a>(field: &str, value: &'a Value) -> Result<&'a str, Failure> {
+pub(crate) fn as_str<'a>(field: &str, value: &'a Value) -> Result<&'a str, Failure> {
     value.as_str().ok_or_else(|| wrong(field, "a string", value))
 }
 
-fn string(obj: &Object, field: &str) -> Result<String, Failure> {
+pub(crate) fn string(obj: &Object, field: &str) -> Result<String, Failure> {
     as_str(field, required(obj, field)?).map(str::to_string)
 }
 

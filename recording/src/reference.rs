@@ -2,37 +2,13 @@
 //! tree — how the reader parsed records before [`crate::line`] — kept for
 //! the test that both accept and refuse the same lines with the same errors.
 
-use serde_json::{Map, Value};
+use serde_json::Value;
 
 use crate::error::Problem;
 use crate::line::{syntax_failure, LineFailure};
-use crate::parse::json_type;
+use crate::parse::{as_str, json_type, optional, required, string, wrong, Object};
 use crate::record::{ActionKind, Record, TargetKind, TruthVfoa};
 use crate::validate::Failure;
-
-type Object = Map<String, Value>;
-
-fn wrong(field: &str, expected: &'static str, found: &Value) -> Failure {
-    let found = json_type(found);
-    (field.to_string(), Problem::WrongType { expected, found })
-}
-
-fn required<'a>(obj: &'a Object, field: &str) -> Result<&'a Value, Failure> {
-    obj.get(field)
-        .ok_or_else(|| (field.to_string(), Problem::Missing))
-}
-
-fn optional<'a>(obj: &'a Object, field: &str) -> Option<&'a Value> {
-    obj.get(field).filter(|v| !v.is_null())
-}
-
-fn as_str<'a>(field: &str, value: &'a Value) -> Result<&'a str, Failure> {
-    value.as_str().ok_or_else(|| wrong(field, "a string", value))
-}
-
-fn string(obj: &Object, field: &str) -> Result<String, Failure> {
-    as_str(field, required(obj, field)?).map(str::to_string)
-}
 
 fn as_f64(field: &str, value: &Value) -> Result<f64, Failure> {
     let number = value.as_f64().ok_or_else(|| wrong(field, "a number", value))?;
