@@ -2,8 +2,8 @@
 //! so that it can give each corrected frame its VFOA without waiting for
 //! the calibration thread. Fixed capacity, no allocation after start.
 
-use gazecal_engine::geometry::{head_rotation, target_direction};
-use gazecal_engine::vfoa::{estimate_vfoa, TargetId, TargetView, Vfoa};
+use gazecal_engine::geometry::head_rotation;
+use gazecal_engine::vfoa::nearest_target;
 use gazecal_engine::Angles;
 use gazecal_ipc_types::{GazeFrame, Id, TargetOp, TargetUpdate};
 use nalgebra::Point3;
@@ -16,7 +16,6 @@ pub const MAX_TARGETS: usize = 64;
 pub struct HotScene {
     ids: Vec<Id>,
     positions: Vec<Point3<f64>>,
-    views: Vec<TargetView>,
 }
 
 impl Default for HotScene {
@@ -24,7 +23,6 @@ impl Default for HotScene {
         HotScene {
             ids: Vec::with_capacity(MAX_TARGETS),
             positions: Vec::with_capacity(MAX_TARGETS),
-            views: Vec::with_capacity(MAX_TARGETS),
         }
     }
 }
@@ -51,25 +49,13 @@ impl HotScene {
     }
 
     /// The VFOA of `gaze` for the user of `frame` (who is never their own
-    /// target): the nearest target's id, `None` for aversion.
-    pub fn vfoa(&mut self, frame: &GazeFrame, gaze: Angles, threshold: f64) -> Option<Id> {
+    /// target): the nearest target's id, `None` for aversion — exactly the
+    /// engine's `estimate_vfoa` over every target's direction, computed
+    /// without converting every target to angles (see `nearest_target`).
+    pub fn vfoa(&self, frame: &GazeFrame, gaze: Angles, threshold: f64) -> Option<Id> {
         let rotation = head_rotation(frame.head_rot).ok()?;
         let eye = Point3::from(frame.eye);
-        self.views.clear();
-        for (k, (id, pos)) in self.ids.iter().zip(&self.positions).enumerate() {
-            if *id == frame.user {
-                continue;
-            }
-            if let Some(direction) = target_direction(&eye, &rotation, pos) {
-                self.views.push(TargetView {
-                    id: TargetId(k as u32),
-                    direction,
-                });
-            }
-        }
-        match estimate_vfoa(gaze, &self.views, threshold) {
-            Vfoa::Target(TargetId(k)) => self.ids.get(k as usize).copied(),
-            Vfoa::Aversion => None,
-        }
+        let own = |k: usize| self.ids[k] == frame.user;
+        nearest_target(gaze, &eye, &rotation, &self.positions, own, threshold).map(|k| self.ids[k])
     }
 }
