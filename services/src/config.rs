@@ -2,6 +2,7 @@
 //! defaults below). `gazecal config default` prints [`DEFAULT_TOML`], which a
 //! test keeps equal to [`ServiceConfig::default`].
 
+use crate::priority::BackgroundPriority;
 use gazecal_engine::prior::LabelConfig;
 use gazecal_engine::{ModelChoice, OnlineConfig};
 use serde::{Deserialize, Serialize};
@@ -53,6 +54,10 @@ pub struct ServiceConfig {
     pub idle_timeout_s: f64,
     /// Wake-up policy of the service's IPC thread.
     pub wake: WakePolicy,
+    /// Scheduling class of the calibration and store threads (see
+    /// [`crate::priority`]): by default they yield to every other thread, so
+    /// a refit never delays a frame.
+    pub background_priority: BackgroundPriority,
     /// Immediate or ordered serving.
     pub serving: Serving,
     /// Seed of every user's calibration randomness.
@@ -130,6 +135,7 @@ impl Default for ServiceConfig {
             capacity: 64,
             idle_timeout_s: 30.0,
             wake: WakePolicy::Hybrid { spin_us: 200 },
+            background_priority: BackgroundPriority::Idle,
             serving: Serving::Immediate,
             seed: 0,
             vfoa_threshold_deg: 10.0,
@@ -280,6 +286,12 @@ vfoa_threshold_deg = 10.0
 # silent stream may hold the others back.
 align_capacity = 65536
 align_max_lag_s = 0.5
+# Scheduling of the calibration and store threads: "idle" (Linux SCHED_IDLE:
+# they run only on CPU time no other thread wants, so a refit never delays a
+# frame; on a saturated machine calibration pauses and the last parameters
+# keep being served), "low" (nice 19: a small share even under saturation,
+# a frame may occasionally wait for a refit) or "normal".
+background_priority = "idle"
 
 # Wake-up of the IPC thread: { policy = "blocking" } (no idle CPU, ~35 µs
 # per cross-core wake-up here), { policy = "spinning" } (~1 µs, one core

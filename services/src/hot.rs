@@ -204,6 +204,10 @@ struct SlotState {
 /// resumed them. Grows only when a user leaves, never per frame.
 pub type KnownParams = std::collections::HashMap<UserKey, ModelParams>;
 
+/// Least time between two unparks of the calibration thread (see
+/// `crate::run`, whose calibration loop polls this often while it has work).
+pub const UNPARK_EVERY: Duration = Duration::from_millis(1);
+
 /// Runs the IPC thread until `stop` is set.
 pub fn run(
     config: &ServiceConfig,
@@ -240,6 +244,7 @@ pub fn run(
     let threshold = config.vfoa_threshold_deg.to_radians();
     let started = Instant::now();
     let mut last_work = Instant::now();
+    let mut last_unpark = Instant::now() - UNPARK_EVERY;
     let mut last_housekeeping = Instant::now();
     // Watermarks read but not forwarded yet (see below); kept across rounds.
     let mut marks = [Watermark::ZEROED; MARKS_PER_ROUND];
@@ -455,8 +460,14 @@ pub fn run(
         work += requests;
 
         if work > 0 {
-            calib_thread.unpark();
             last_work = Instant::now();
+            // An unpark of a parked thread is a futex wake-up (a syscall, and
+            // a thread scheduled next to the consumer): at most one per
+            // `UNPARK_EVERY`; the calibration thread polls as often while busy.
+            if last_work.duration_since(last_unpark) >= UNPARK_EVERY {
+                calib_thread.unpark();
+                last_unpark = last_work;
+            }
         }
         if last_housekeeping.elapsed() >= Duration::from_millis(100) {
             last_housekeeping = Instant::now();
@@ -494,16 +505,28 @@ pub fn run(
         if block {
             // A signal (the Ctrl-C that stops us) interrupts the wait with an
             // error: that is not a failure, the loop condition decides.
+            // Only the listeners that woke us are drained (each drain is a
+            // syscall); the others stay ready and wake the next wait at once.
+            let mut ready = 0u64;
             if let Err(e) = waitset.wait_and_process_once_with_timeout(
-                |_| CallbackProgression::Continue,
+                |id| {
+                    for (k, guard) in guards.iter().enumerate() {
+                        if id.has_event_from(guard) {
+                            ready |= 1 << k;
+                        }
+                    }
+                    CallbackProgression::Continue
+                },
                 Duration::from_millis(20),
             ) {
                 if !stop.load(Ordering::Relaxed) {
                     tracing::debug!("wait interrupted: {e:?}");
                 }
             }
-            for listener in &ports.listeners {
-                let _ = listener.try_wait(|_| {});
+            for (k, listener) in ports.listeners.iter().enumerate() {
+                if ready & (1 << k) != 0 {
+                    let _ = listener.try_wait(|_| {});
+                }
             }
         } else {
             std::hint::spin_loop();

@@ -29,11 +29,13 @@ pub mod guard;
 pub mod hot;
 pub mod messages;
 pub mod persist;
+pub mod priority;
 pub mod registry;
 pub mod scene;
 pub mod store;
 
 pub use config::{ServiceConfig, Serving, StoreConfig, WakePolicy, DEFAULT_TOML};
+pub use priority::BackgroundPriority;
 
 use anyhow::Context;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -42,6 +44,11 @@ use std::time::{Duration, Instant};
 
 /// Capacity of each ring between the two threads.
 const RING: usize = 1 << 16;
+/// The calibration thread counts as idle this long after its last input.
+const IDLE_AFTER: Duration = Duration::from_millis(50);
+/// How often an idle calibration thread looks at the clock (`tick`: expiry,
+/// store flushes) when nothing unparks it.
+const IDLE_POLL: Duration = Duration::from_millis(20);
 
 /// Runs the service until `stop` is set; returns once both threads ended.
 pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
@@ -53,6 +60,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             config.store.file_mode,
             group,
             config.store.flush_interval_s,
+            config.background_priority,
         )
         .context("cannot open the calibration store (set [store] enabled = false to run without)")?;
         tracing::info!(store = %path.display(), "calibrations are kept in the store");
@@ -72,8 +80,10 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let calib = std::thread::Builder::new()
         .name("gazecal-calib".into())
         .spawn(move || {
+            calib_config.background_priority.apply_or_warn();
             let mut state = calib::Calibration::with_store(calib_config, persist);
             let started = Instant::now();
+            let mut last_busy = started;
             let mut dropped = 0u64;
             let mut send = |message| {
                 if outbound.push(message).is_err() {
@@ -93,8 +103,17 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     state.close_store();
                     break;
                 }
-                if !any {
-                    std::thread::park_timeout(Duration::from_millis(5));
+                if any {
+                    last_busy = Instant::now();
+                } else {
+                    // The IPC thread unparks us at most every UNPARK_EVERY: poll
+                    // that often while input keeps coming, rarely once idle.
+                    let wait = if last_busy.elapsed() < IDLE_AFTER {
+                        hot::UNPARK_EVERY
+                    } else {
+                        IDLE_POLL
+                    };
+                    std::thread::park_timeout(wait);
                 }
             }
             let stats = state.stats();

@@ -20,6 +20,7 @@
 //! are kept in memory until it is, so a user returning at once is never
 //! resumed from an older state.
 
+use crate::priority::BackgroundPriority;
 use crate::store::{Store, StoreError, StoredRng, StoredUser};
 use gazecal_engine::EngineRng;
 use std::collections::HashMap;
@@ -73,12 +74,13 @@ impl std::fmt::Debug for Persistence {
 
 impl Persistence {
     /// Opens (or creates, with `mode`, given to `group` if any) the store
-    /// at `path` and starts its writer thread.
+    /// at `path` and starts its writer thread, scheduled at `priority`.
     pub fn open(
         path: &Path,
         mode: u32,
         group: Option<&str>,
         flush_interval_s: f64,
+        priority: BackgroundPriority,
     ) -> Result<Persistence, StoreError> {
         let mut store = Store::open(path, mode)?;
         if let Some(group) = group {
@@ -91,7 +93,10 @@ impl Persistence {
         let (thread_committed, thread_stats) = (Arc::clone(&committed), Arc::clone(&stats));
         let thread = std::thread::Builder::new()
             .name("gazecal-store".into())
-            .spawn(move || write_loop(&mut store, &rx, &thread_committed, &thread_stats))
+            .spawn(move || {
+                priority.apply_or_warn();
+                write_loop(&mut store, &rx, &thread_committed, &thread_stats)
+            })
             .map_err(|source| StoreError::Io {
                 path: path.to_owned(),
                 source,

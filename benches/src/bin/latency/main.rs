@@ -38,6 +38,7 @@ struct Options {
     paced_seconds: Option<f64>,
     frames: Option<u64>,
     paced_users: Option<usize>,
+    background_priority: gazecal_service::BackgroundPriority,
 }
 
 fn main() -> Result<()> {
@@ -57,6 +58,7 @@ fn main() -> Result<()> {
         paced_seconds: None,
         frames: None,
         paced_users: None,
+        background_priority: gazecal_service::BackgroundPriority::default(),
     };
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -66,12 +68,23 @@ fn main() -> Result<()> {
             "--paced-seconds" => options.paced_seconds = Some(it.next().context("value")?.parse()?),
             "--frames" => options.frames = Some(it.next().context("value")?.parse()?),
             "--paced-users" => options.paced_users = Some(it.next().context("value")?.parse()?),
+            "--background-priority" => {
+                let value = it
+                    .next()
+                    .context("--background-priority needs idle, low or normal")?;
+                options.background_priority =
+                    serde_json::from_value(serde_json::Value::String(value.clone())).with_context(|| {
+                        format!("--background-priority {value:?}: expected idle, low or normal")
+                    })?;
+            }
             "-h" | "--help" => {
                 println!(
-                    "latency [--quick] [--json] [--paced-seconds S] [--frames N] [--paced-users N]\n\
+                    "latency [--quick] [--json] [--paced-seconds S] [--frames N] [--paced-users N] \
+                     [--background-priority idle|low|normal]\n\
                      Full mode: 100 000 flat-out frames and 60 s paced runs per row; \
                      --quick: a subset, short runs (< 1 min). --paced-users N: only the paced \
-                     rows, all with N users."
+                     rows, all with N users. --background-priority: the service's calibration \
+                     thread scheduling (default: the service's default, idle)."
                 );
                 return Ok(());
             }
@@ -197,6 +210,7 @@ struct Machine {
 struct Document {
     machine: Machine,
     mode: &'static str,
+    background_priority: gazecal_service::BackgroundPriority,
     rows: Vec<Row>,
     service_cpu_percent_64_users_blocking: Option<f64>,
 }
@@ -267,6 +281,7 @@ fn drive(options: &Options) -> Result<()> {
             prefix: format!("gazecal-bench/latency-{}-{i}", std::process::id()),
             sock_dir: std::env::temp_dir().join(format!("gazecal-latency-{}-{i}", std::process::id())),
             seed: 7 + i as u64,
+            background_priority: options.background_priority,
         };
         if !options.json {
             eprint!(
@@ -319,6 +334,7 @@ fn drive(options: &Options) -> Result<()> {
             note: "shared virtual machine; one row at a time; other work on the machine is not controlled",
         },
         mode: if options.quick { "quick" } else { "full" },
+        background_priority: options.background_priority,
         rows,
         service_cpu_percent_64_users_blocking: cpu,
     };

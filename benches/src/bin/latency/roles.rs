@@ -110,6 +110,7 @@ fn service(spec: &Spec) -> Result<()> {
     let mut config = ServiceConfig {
         prefix: spec.prefix.clone(),
         wake,
+        background_priority: spec.background_priority,
         ..ServiceConfig::default()
     };
     config.store.enabled = false;

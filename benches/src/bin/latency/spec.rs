@@ -114,6 +114,8 @@ pub struct Spec {
     pub prefix: String,
     pub sock_dir: PathBuf,
     pub seed: u64,
+    /// Scheduling class of the service's calibration thread.
+    pub background_priority: gazecal_service::BackgroundPriority,
 }
 
 impl Spec {
