@@ -114,21 +114,28 @@ fn plan(quick: bool) -> Vec<Planned> {
     // Floors first within each group, so every row's floor ran next to it.
     let all_paths = [
         PathKind::RawRelay2hop,
+        PathKind::RawRelay2hopCtx,
         PathKind::Corrected,
         PathKind::UnixSocket2hop,
         PathKind::RawRelay1hop,
+        PathKind::RawRelay1hopCtx,
         PathKind::Local,
         PathKind::UnixSocket1hop,
     ];
     if quick {
         for wake in WAKES {
+            // The gaze-only floors only with blocking wake-ups (to stay under a minute).
             for path in [
                 PathKind::RawRelay2hop,
+                PathKind::RawRelay2hopCtx,
                 PathKind::Corrected,
                 PathKind::RawRelay1hop,
+                PathKind::RawRelay1hopCtx,
                 PathKind::Local,
             ] {
-                rows.push(row(path, wake, FLAT_USERS, None));
+                if wake == WakeKind::Blocking || path.carries_context() {
+                    rows.push(row(path, wake, FLAT_USERS, None));
+                }
             }
         }
         rows.push(row(
@@ -144,9 +151,9 @@ fn plan(quick: bool) -> Vec<Planned> {
             None,
         ));
         for path in [
-            PathKind::RawRelay2hop,
+            PathKind::RawRelay2hopCtx,
             PathKind::Corrected,
-            PathKind::RawRelay1hop,
+            PathKind::RawRelay1hopCtx,
             PathKind::Local,
         ] {
             rows.push(row(path, WakeKind::Blocking, 64, Some(RATE_HZ)));
@@ -181,8 +188,13 @@ struct Row {
     p99_us: f64,
     p99_9_us: f64,
     max_us: f64,
+    /// The floor's p50 (`PathKind::floor`: for paths 1 and 2 the relay with the same input
+    /// traffic), from the same run.
     raw_relay_p50_us: Option<f64>,
     raw_relay_p99_us: Option<f64>,
+    /// The gaze-only relay with the same hops, from the same run.
+    gaze_only_relay_p50_us: Option<f64>,
+    gaze_only_relay_p99_us: Option<f64>,
     mean_us: f64,
     lost: u64,
     ack_timeouts: u64,
@@ -302,13 +314,26 @@ fn drive(options: &Options) -> Result<()> {
     }
     // Each row's floor: the iceoryx2 relay with the same hops, wake and load, from this run.
     let snapshot = rows.clone();
+    let find = |row: &Row, floor: PathKind| {
+        snapshot
+            .iter()
+            .find(|f| {
+                f.path == floor.name()
+                    && f.wake == row.wake
+                    && f.users == row.users
+                    && f.rate_hz == row.rate_hz
+            })
+            .map(|f| (f.p50_us, f.p99_us))
+    };
     for row in &mut rows {
-        let floor = PathKind::from_name(row.path).floor().name();
-        if let Some(f) = snapshot.iter().find(|f| {
-            f.path == floor && f.wake == row.wake && f.users == row.users && f.rate_hz == row.rate_hz
-        }) {
-            row.raw_relay_p50_us = Some(f.p50_us);
-            row.raw_relay_p99_us = Some(f.p99_us);
+        let path = PathKind::from_name(row.path);
+        if let Some((p50, p99)) = find(row, path.floor()) {
+            row.raw_relay_p50_us = Some(p50);
+            row.raw_relay_p99_us = Some(p99);
+        }
+        if let Some((p50, p99)) = find(row, path.bare_floor()) {
+            row.gaze_only_relay_p50_us = Some(p50);
+            row.gaze_only_relay_p99_us = Some(p99);
         }
     }
     let cpu = rows
@@ -353,6 +378,8 @@ impl PathKind {
             PathKind::Local,
             PathKind::RawRelay2hop,
             PathKind::RawRelay1hop,
+            PathKind::RawRelay2hopCtx,
+            PathKind::RawRelay1hopCtx,
             PathKind::UnixSocket2hop,
             PathKind::UnixSocket1hop,
         ]
@@ -627,6 +654,8 @@ fn run_processes(spec: &Spec) -> Result<Row> {
         max_us: result.max_us,
         raw_relay_p50_us: None,
         raw_relay_p99_us: None,
+        gaze_only_relay_p50_us: None,
+        gaze_only_relay_p99_us: None,
         mean_us: result.mean_us,
         lost: result.lost,
         ack_timeouts: end.ack_timeouts,

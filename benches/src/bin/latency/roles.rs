@@ -17,14 +17,15 @@ use gazecal_clients::convert::Outgoing;
 use gazecal_clients::outlet::{Flow, Outlet};
 use gazecal_clients::transport::{self, IpcNode};
 use gazecal_ipc_types::{
-    qos, CorrectedGaze, GazeFrame, Payload, ServiceNames, StreamCode, Watermark, CORRECTED_FLAG_CALIBRATED,
+    qos, ActionEvent, CorrectedGaze, GazeFrame, Payload, ServiceNames, SpeechEvent, StreamCode, TargetUpdate,
+    Watermark, CORRECTED_FLAG_CALIBRATED,
 };
 use gazecal_service::{ServiceConfig, WakePolicy};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::{ipc, CallbackProgression, SignalHandlingMode, WaitSetBuilder, ZeroCopySend};
 use serde::{Deserialize, Serialize};
 
 use crate::spec::{PathKind, Spec, WakeKind, HYBRID_SPIN_US};
@@ -182,6 +183,9 @@ fn bind_unix(path: &Path) -> Result<UnixDatagram> {
 fn relay(spec: &Spec) -> Result<()> {
     let stop = child_setup()?;
     let wake = wake_of(spec.relay_wake());
+    if spec.path.carries_context() {
+        return context_relay(spec, wake, &stop);
+    }
     if spec.path.is_unix() {
         let sock = bind_unix(&spec.sock_dir.join("relay.sock"))?;
         // Not connected: a connected datagram socket refuses senders other than its peer.
@@ -255,6 +259,129 @@ fn relay(spec: &Spec) -> Result<()> {
     Ok(())
 }
 
+/// Every sample queued on `sub`, read and dropped; how many.
+fn drop_all<T: std::fmt::Debug + ZeroCopySend>(sub: &Subscriber<ipc::Service, T, ()>) -> Result<usize> {
+    let mut n = 0;
+    while sub.receive().context("receive")?.is_some() {
+        n += 1;
+    }
+    Ok(n)
+}
+
+/// The middle process of the same-traffic floors: reads every stream the service's IPC thread
+/// reads, woken by any of their events through one WaitSet (as the service is), drops the
+/// context samples and — on the 2-hop floor — forwards each gaze frame with identity
+/// correction. No validation, no guard, no VFOA, no calibration.
+fn context_relay(spec: &Spec, wake: Wake, stop: &AtomicBool) -> Result<()> {
+    let names = ServiceNames::new(&spec.prefix)?;
+    let node = transport::node(&format!("bench-relay-{}", std::process::id()))?;
+    macro_rules! subscriber {
+        ($t:ty, $name:expr, $qos:expr) => {
+            transport::pub_sub::<$t>(&node, $name, &$qos)?
+                .subscriber_builder()
+                .buffer_size($qos.subscriber_buffer)
+                .create()
+                .with_context(|| format!("subscriber {}", $name))?
+        };
+    }
+    let gaze: Subscriber<ipc::Service, GazeFrame, ()> = subscriber!(GazeFrame, names.gaze(), qos::GAZE);
+    let targets: Subscriber<ipc::Service, TargetUpdate, ()> =
+        subscriber!(TargetUpdate, names.targets(), qos::TARGETS);
+    let speech: Subscriber<ipc::Service, SpeechEvent, ()> =
+        subscriber!(SpeechEvent, names.speech(), qos::SPEECH);
+    let actions: Subscriber<ipc::Service, ActionEvent, ()> =
+        subscriber!(ActionEvent, names.actions(), qos::ACTIONS);
+    let clock: Subscriber<ipc::Service, Watermark, ()> = subscriber!(Watermark, names.clock(), qos::CLOCK);
+    let mut listeners = Vec::new();
+    for name in [
+        names.gaze(),
+        names.targets(),
+        names.speech(),
+        names.actions(),
+        names.clock(),
+    ] {
+        listeners.push(
+            transport::event(&node, name)?
+                .listener_builder()
+                .create()
+                .context("listener")?,
+        );
+    }
+    let out = if spec.path.relay_forwards() {
+        let publisher: Publisher<ipc::Service, CorrectedGaze, ()> =
+            transport::pub_sub::<CorrectedGaze>(&node, names.corrected(), &qos::CORRECTED)?
+                .publisher_builder()
+                .create()
+                .context("corrected publisher")?;
+        let notifier: Notifier<ipc::Service> = transport::event(&node, names.corrected())?
+            .notifier_builder()
+            .create()
+            .context("notifier")?;
+        Some((publisher, notifier))
+    } else {
+        None
+    };
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .context("wait set")?;
+    let mut guards = Vec::new();
+    for listener in &listeners {
+        guards.push(waitset.attach_notification(listener).context("attach")?);
+    }
+    let spin = match wake {
+        Wake::Blocking => Duration::ZERO,
+        Wake::Spinning => Duration::MAX,
+        Wake::Hybrid { spin } => spin,
+    };
+    say("READY");
+    let mut last_work = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        let mut work = drop_all(&targets)? + drop_all(&speech)? + drop_all(&actions)? + drop_all(&clock)?;
+        while let Some(sample) = gaze.receive().context("receive")? {
+            let receive_ns = monotonic_ns();
+            let frame = *sample;
+            drop(sample);
+            work += 1;
+            if let Some((publisher, notifier)) = &out {
+                publisher
+                    .send_copy(correct(&frame, None, receive_ns))
+                    .context("send")?;
+                let _ = notifier.notify();
+            }
+        }
+        if work > 0 {
+            last_work = Instant::now();
+            continue;
+        }
+        if last_work.elapsed() < spin {
+            std::hint::spin_loop();
+            std::thread::yield_now();
+            continue;
+        }
+        let mut ready = 0u64;
+        // The stop signal interrupts the wait with an error; the loop condition decides.
+        let _ = waitset.wait_and_process_once_with_timeout(
+            |id| {
+                for (k, guard) in guards.iter().enumerate() {
+                    if id.has_event_from(guard) {
+                        ready |= 1 << k;
+                    }
+                }
+                CallbackProgression::Continue
+            },
+            RELAY_POLL,
+        );
+        for (k, listener) in listeners.iter().enumerate() {
+            if ready & (1 << k) != 0 {
+                let _ = listener.try_wait(|_| {});
+            }
+        }
+    }
+    drop(guards);
+    Ok(())
+}
+
 // ---------------------------------------------------------------- consumer
 
 /// What the consumer keeps of a received sample.
@@ -312,7 +439,7 @@ fn consumer(spec: &Spec) -> Result<()> {
             let mut s = LocalCorrector::open(&spec.prefix, wake)?;
             Box::new(move |t| Ok(s.next(t)?.map(|c| Got::of_corrected(&c))))
         }
-        PathKind::RawRelay2hop => {
+        PathKind::RawRelay2hop | PathKind::RawRelay2hopCtx => {
             let sub: Subscriber<ipc::Service, CorrectedGaze, ()> =
                 transport::pub_sub::<CorrectedGaze>(&node, names.corrected(), &qos::CORRECTED)?
                     .subscriber_builder()
@@ -326,7 +453,7 @@ fn consumer(spec: &Spec) -> Result<()> {
                 })
             })
         }
-        PathKind::RawRelay1hop => {
+        PathKind::RawRelay1hop | PathKind::RawRelay1hopCtx => {
             let sub: Subscriber<ipc::Service, GazeFrame, ()> =
                 transport::pub_sub::<GazeFrame>(&node, names.gaze(), &qos::GAZE)?
                     .subscriber_builder()
@@ -481,12 +608,16 @@ fn estimator(spec: &Spec) -> Result<()> {
         GazeTx::Unix(sock)
     } else {
         let outlet = Outlet::open(&node, names.gaze(), &qos::GAZE, Flow::Lossy)?;
-        let wanted = if spec.path == PathKind::Local { 2 } else { 1 };
+        let wanted = if matches!(spec.path, PathKind::Local | PathKind::RawRelay1hopCtx) {
+            2
+        } else {
+            1
+        };
         outlet.wait_for_subscribers(&node, wanted, connect)?;
         GazeTx::Ipc(Box::new(outlet))
     };
     // Context streams and watermarks, only when a calibration service listens.
-    let mut context = if spec.path.has_service() {
+    let mut context = if spec.path.carries_context() {
         let targets = Outlet::open(&node, names.targets(), &qos::TARGETS, Flow::Lossy)?;
         let speech = Outlet::open(&node, names.speech(), &qos::SPEECH, Flow::Lossy)?;
         let actions = Outlet::open(&node, names.actions(), &qos::ACTIONS, Flow::Lossy)?;

@@ -16,12 +16,21 @@ pub enum PathKind {
     /// Path 2: estimator → consumer (`LocalCorrector`, parameters from the service).
     #[serde(rename = "local")]
     Local,
-    /// Floor of path 1: estimator → iceoryx2 relay (no calibration) → consumer.
+    /// estimator → iceoryx2 relay (no calibration) → consumer, gaze frames only.
     #[serde(rename = "raw_relay_2hop")]
     RawRelay2hop,
-    /// Floor of path 2: estimator → consumer over iceoryx2.
+    /// estimator → consumer over iceoryx2, gaze frames only.
     #[serde(rename = "raw_relay_1hop")]
     RawRelay1hop,
+    /// Floor of path 1: as [`PathKind::RawRelay2hop`], but the estimator also publishes the
+    /// context streams the service reads (targets, speech, actions, watermarks) and the relay
+    /// reads and drops them, as the service must: the same input traffic, no calibration.
+    #[serde(rename = "raw_relay_2hop_ctx")]
+    RawRelay2hopCtx,
+    /// Floor of path 2: as [`PathKind::RawRelay1hop`], plus a sink beside the consumer that
+    /// reads the gaze and context streams and drops them, where path 2's service runs.
+    #[serde(rename = "raw_relay_1hop_ctx")]
+    RawRelay1hopCtx,
     /// estimator → Unix-datagram relay → consumer.
     #[serde(rename = "unix_socket_2hop")]
     UnixSocket2hop,
@@ -38,6 +47,8 @@ impl PathKind {
             PathKind::Local => "local",
             PathKind::RawRelay2hop => "raw_relay_2hop",
             PathKind::RawRelay1hop => "raw_relay_1hop",
+            PathKind::RawRelay2hopCtx => "raw_relay_2hop_ctx",
+            PathKind::RawRelay1hopCtx => "raw_relay_1hop_ctx",
             PathKind::UnixSocket2hop => "unix_socket_2hop",
             PathKind::UnixSocket1hop => "unix_socket_1hop",
         }
@@ -46,7 +57,10 @@ impl PathKind {
     /// Hops from the estimator to the consumer.
     pub fn hops(self) -> u32 {
         match self {
-            PathKind::Corrected | PathKind::RawRelay2hop | PathKind::UnixSocket2hop => 2,
+            PathKind::Corrected
+            | PathKind::RawRelay2hop
+            | PathKind::RawRelay2hopCtx
+            | PathKind::UnixSocket2hop => 2,
             _ => 1,
         }
     }
@@ -56,9 +70,26 @@ impl PathKind {
         matches!(self, PathKind::Corrected | PathKind::Local)
     }
 
-    /// True when a relay process runs (floor rows with two hops).
+    /// True when a relay process runs (floor rows with two hops; the context sink of
+    /// [`PathKind::RawRelay1hopCtx`]).
     pub fn has_relay(self) -> bool {
-        matches!(self, PathKind::RawRelay2hop | PathKind::UnixSocket2hop)
+        matches!(
+            self,
+            PathKind::RawRelay2hop
+                | PathKind::UnixSocket2hop
+                | PathKind::RawRelay2hopCtx
+                | PathKind::RawRelay1hopCtx
+        )
+    }
+
+    /// True when the estimator publishes the context streams too (someone reads them).
+    pub fn carries_context(self) -> bool {
+        self.has_service() || matches!(self, PathKind::RawRelay2hopCtx | PathKind::RawRelay1hopCtx)
+    }
+
+    /// True when the relay forwards gaze frames to the consumer (not the 1-hop sink).
+    pub fn relay_forwards(self) -> bool {
+        self != PathKind::RawRelay1hopCtx
     }
 
     /// True for the Unix-socket rows.
@@ -66,8 +97,17 @@ impl PathKind {
         matches!(self, PathKind::UnixSocket2hop | PathKind::UnixSocket1hop)
     }
 
-    /// The iceoryx2 floor with the same hops.
+    /// The iceoryx2 floor a row is compared with: the same hops and input traffic.
     pub fn floor(self) -> PathKind {
+        match self {
+            PathKind::Corrected => PathKind::RawRelay2hopCtx,
+            PathKind::Local => PathKind::RawRelay1hopCtx,
+            p => p.bare_floor(),
+        }
+    }
+
+    /// The iceoryx2 floor with the same hops, gaze frames only.
+    pub fn bare_floor(self) -> PathKind {
         if self.hops() == 2 {
             PathKind::RawRelay2hop
         } else {
@@ -137,9 +177,12 @@ impl Spec {
         }
     }
 
-    /// The relay's: the row's.
+    /// The relay's: the row's; the 1-hop context sink waits as path 2's service does.
     pub fn relay_wake(&self) -> WakeKind {
-        self.wake
+        match (self.path, self.wake) {
+            (PathKind::RawRelay1hopCtx, WakeKind::Spinning) => WakeKind::Blocking,
+            (_, w) => w,
+        }
     }
 
     /// Which processes busy-poll in this row, in words.
@@ -154,7 +197,12 @@ impl Spec {
             who.push(format!("service {}", policy(self.service_wake())));
         }
         if self.path.has_relay() {
-            who.push(format!("relay {}", policy(self.relay_wake())));
+            let what = if self.path.relay_forwards() {
+                "relay"
+            } else {
+                "sink"
+            };
+            who.push(format!("{what} {}", policy(self.relay_wake())));
         }
         who.push(format!("consumer {}", policy(self.consumer_wake())));
         who.push(if self.ping_pong() {
