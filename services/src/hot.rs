@@ -52,6 +52,8 @@ pub struct HotStats {
     pub ring_full: u64,
     /// Corrected frames published.
     pub published: u64,
+    /// Of those, published since consumers were last notified.
+    pub unnotified: u32,
 }
 
 impl HotStats {
@@ -63,6 +65,7 @@ impl HotStats {
             rejects: Rejects::new(log_interval_s),
             ring_full: 0,
             published: 0,
+            unnotified: 0,
         }
     }
 }
@@ -417,6 +420,7 @@ pub fn run(
                 &mut stats,
             );
         }
+        notify(&ports, &mut stats);
         work += frames_read;
         cut |= frames_read == limit;
 
@@ -445,6 +449,7 @@ pub fn run(
                 Outbound::Corrected(c) => publish(&ports, c, &mut stats)?,
             }
         }
+        notify(&ports, &mut stats);
 
         let mut requests = 0;
         while requests < limit {
@@ -623,12 +628,32 @@ fn forward(to_calib: &mut rtrb::Producer<Inbound>, message: Inbound, stats: &mut
     }
 }
 
+/// Publishes a corrected sample; its consumers are notified by [`notify`]
+/// after the batch, or here once [`NOTIFY_BATCH`] samples wait.
 fn publish(ports: &Ports, mut out: CorrectedGaze, stats: &mut HotStats) -> anyhow::Result<()> {
     out.publish_ns = monotonic_ns();
     ports.corrected.send_copy(out).context("publish corrected gaze")?;
-    let _ = ports.corrected_event.notify();
     stats.published += 1;
+    stats.unnotified += 1;
+    if stats.unnotified >= NOTIFY_BATCH {
+        notify(ports, stats);
+    }
     Ok(())
+}
+
+/// Most corrected samples published before their consumers are notified:
+/// a notification is a syscall per consumer, and a consumer that is awake
+/// reads every queued sample anyway; frames read in one drain are
+/// published, then notified together (at most this many at a time).
+const NOTIFY_BATCH: u32 = 16;
+
+/// Wakes the consumers of corrected gaze if samples were published since
+/// the last notification.
+fn notify(ports: &Ports, stats: &mut HotStats) {
+    if stats.unnotified > 0 {
+        let _ = ports.corrected_event.notify();
+        stats.unnotified = 0;
+    }
 }
 
 fn answer(

@@ -48,6 +48,8 @@ pub const WARMUP_SPEED: f64 = 10.0;
 const SILENCE: Duration = Duration::from_secs(2);
 /// Poll timeout of the relay loops (they check for a stop signal in between).
 const RELAY_POLL: Duration = Duration::from_millis(20);
+/// The service's batch of notifications (`services/src/hot.rs`), for the same-traffic floor.
+const NOTIFY_BATCH: u32 = 16;
 
 fn ack_name(prefix: &str) -> String {
     format!("{prefix}/bench/ack")
@@ -338,6 +340,8 @@ fn context_relay(spec: &Spec, wake: Wake, stop: &AtomicBool) -> Result<()> {
     let mut last_work = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         let mut work = drop_all(&targets)? + drop_all(&speech)? + drop_all(&actions)? + drop_all(&clock)?;
+        // Notified as the service does: once per drain, at most NOTIFY_BATCH samples apart.
+        let mut unnotified = 0;
         while let Some(sample) = gaze.receive().context("receive")? {
             let receive_ns = monotonic_ns();
             let frame = *sample;
@@ -347,8 +351,15 @@ fn context_relay(spec: &Spec, wake: Wake, stop: &AtomicBool) -> Result<()> {
                 publisher
                     .send_copy(correct(&frame, None, receive_ns))
                     .context("send")?;
-                let _ = notifier.notify();
+                unnotified += 1;
+                if unnotified == NOTIFY_BATCH {
+                    let _ = notifier.notify();
+                    unnotified = 0;
+                }
             }
+        }
+        if let Some((_, notifier)) = out.as_ref().filter(|_| unnotified > 0) {
+            let _ = notifier.notify();
         }
         if work > 0 {
             last_work = Instant::now();
