@@ -70,9 +70,10 @@ const SCREEN_KEPT: usize = 64;
 /// 64 targets, and converting each target to angles and back costs three
 /// `atan2`, four `sin_cos` and a `hypot` per target (≈ 10 µs a frame at 64
 /// targets). Here every target is first screened by the cosine between the
-/// gaze and the target's HCS vector (a rotation, a dot product and a square
-/// root); only targets within [`SCREEN_MARGIN`] of the best cosine — the
-/// winner and any near-tie, usually one target — get the exact distance.
+/// gaze, turned into the world frame once, and the vector from the eye to
+/// the target (a dot product and a square root); only targets within
+/// [`SCREEN_MARGIN`] of the best cosine — the winner and any near-tie,
+/// usually one target — get the exact distance.
 /// Since the cosine is monotone in the angle and rounding moves either by
 /// ~10⁻¹⁵, a screened-out target is always farther than the best one, so
 /// the result, ties included, is exactly [`estimate_vfoa`]'s.
@@ -84,12 +85,13 @@ pub fn nearest_target(
     skip: impl Fn(usize) -> bool,
     threshold: f64,
 ) -> Option<usize> {
-    let g = direction(gaze);
-    let to_hcs = head_rot.to_rotation_matrix().transpose();
+    // The gaze turned into the world frame once, instead of every target
+    // into the HCS: a rotation keeps dot products and norms.
+    let g = head_rot * direction(gaze);
     // The cosine of each target, NaN where it cannot be screened (a zero
     // or non-finite vector): such a target is always checked exactly.
     let cosine = |pos: &Point3<f64>| {
-        let v = to_hcs * (pos - eye);
+        let v = pos - eye;
         let norm = v.norm();
         let c = g.dot(&v) / norm;
         if c.is_finite() {
