@@ -18,6 +18,9 @@
 //! * a key given twice keeps its last value, as a JSON object map does.
 //!
 //! A unit test compares both ways of parsing on many generated lines.
+//!
+//! Most lines never reach serde_json: [`fast`] scans the flat objects
+//! writers produce and hands anything else to the serde_json parse.
 
 use std::borrow::Cow;
 use std::fmt;
@@ -28,6 +31,8 @@ use crate::error::Problem;
 use crate::parse::field_at;
 use crate::record::{ActionKind, Record, TargetKind, TruthVfoa};
 use crate::validate::Failure;
+
+mod fast;
 
 /// The longest array any record field has (`head_rot`).
 const MAX_ARRAY: usize = 4;
@@ -420,20 +425,43 @@ pub(crate) fn syntax_failure(text: &str, error: &serde_json::Error) -> LineFailu
     (field_at(text, column), problem)
 }
 
-/// Parses one record line: `Ok(None)` for a record of unknown `type` (to be
-/// skipped), an error for anything the spec refuses on its own line — a
-/// syntax error, a line that is not an object, a missing or mistyped field, a
-/// value outside its vocabulary, or a header after line 1. The checks that
-/// need other lines (order of `t`, known ids) are the validator's.
-pub(crate) fn record_line(text: &str) -> Result<Option<Record>, LineFailure> {
+/// The known fields of `text` parsed through serde_json, and whether it is
+/// an object (the slow path, which also finds every syntax error).
+fn serde_fields(text: &str) -> Result<(Fields<'_>, bool), LineFailure> {
     let mut deserializer = serde_json::Deserializer::from_str(text);
     let mut fields = Fields::default();
     let object = LineSeed(&mut fields)
         .deserialize(&mut deserializer)
         .and_then(|object| deserializer.end().map(|()| object))
         .map_err(|e| syntax_failure(text, &e))?;
-    if !object {
-        return Err((None, Problem::NotAnObject));
+    Ok((fields, object))
+}
+
+/// For tests: when the fast path takes `text`, it finds the very fields
+/// serde_json does (numbers compared to the bit, through their `Debug`
+/// text, which tells `-0.0` from `0.0`); `None` when it leaves the line to
+/// serde_json.
+#[cfg(test)]
+pub(crate) fn fast_path_agrees(text: &str) -> Option<bool> {
+    let mut fast = Fields::default();
+    fast::object(text, &mut fast)?;
+    let serde = serde_fields(text).map(|(fields, object)| object.then_some(fields));
+    Some(matches!(serde, Ok(Some(s)) if format!("{s:?}") == format!("{fast:?}")))
+}
+
+/// Parses one record line: `Ok(None)` for a record of unknown `type` (to be
+/// skipped), an error for anything the spec refuses on its own line — a
+/// syntax error, a line that is not an object, a missing or mistyped field, a
+/// value outside its vocabulary, or a header after line 1. The checks that
+/// need other lines (order of `t`, known ids) are the validator's.
+pub(crate) fn record_line(text: &str) -> Result<Option<Record>, LineFailure> {
+    let mut fields = Fields::default();
+    if fast::object(text, &mut fields).is_none() {
+        let (parsed, object) = serde_fields(text)?;
+        if !object {
+            return Err((None, Problem::NotAnObject));
+        }
+        fields = parsed;
     }
     let kind = match fields.get(Key::Type) {
         None => return Err((Some("type".into()), Problem::Missing)),

@@ -388,6 +388,7 @@ mod tests {
             let text = line(base, &edits, bytes);
             let (typed, reference) = both(&text);
             prop_assert_eq!(typed, reference, "line {}", text);
+            prop_assert_ne!(crate::line::fast_path_agrees(&text), Some(false), "fast path on {}", text);
         }
     }
 
@@ -400,10 +401,14 @@ mod tests {
     #[test]
     fn the_generator_reaches_records_and_every_kind_of_line_error() {
         let mut kinds = std::collections::BTreeSet::new();
-        let mut records = 0;
+        let (mut records, mut fast) = (0, 0);
         let mut check = |text: String| {
             let (typed, reference) = both(&text);
             assert_eq!(typed, reference, "line {text}");
+            if let Some(agrees) = crate::line::fast_path_agrees(&text) {
+                assert!(agrees, "fast path on {text}");
+                fast += 1;
+            }
             match crate::line::record_line(&text) {
                 Ok(Some(_)) => records += 1,
                 Ok(None) => {}
@@ -427,6 +432,7 @@ mod tests {
             }
         }
         assert!(records > 1000, "{records} valid records");
+        assert!(fast > 10_000, "{fast} lines through the fast path");
         for kind in [
             "Syntax",
             "NotAnObject",
