@@ -531,6 +531,9 @@ struct ScanColumns {
     weight: Vec<f32>,
     /// Real samples; the columns are padded beyond to a multiple of [`LANES`].
     len: usize,
+    /// Every gaze and head value is finite in single precision, so a zero
+    /// coefficient's term is exactly ±0 and a scan may leave it out.
+    finite: bool,
 }
 
 /// Width of the scan's lanes (eight `f32` fill one AVX register).
@@ -580,6 +583,14 @@ fn shuffle_into<R: Rng + ?Sized>(set: &SampleSet, rng: &mut R, scratch: &mut Fit
         column.resize(padded, 0.0);
     }
     columns.len = n;
+    columns.finite = [
+        &columns.gaze_yaw,
+        &columns.gaze_pitch,
+        &columns.head_yaw,
+        &columns.head_pitch,
+    ]
+    .iter()
+    .all(|column| column.iter().all(|v| v.is_finite()));
     scratch.shuffled_weights.clear();
     scratch
         .shuffled_weights
@@ -723,6 +734,39 @@ fn draw_distinct<R: Rng + ?Sized>(rng: &mut R, n: usize, out: &mut [usize]) {
 /// proposal whose median beats the bound is never rejected.
 const REJECTION_SLACK: f32 = 1e-3;
 
+/// Which terms of a proposal a scan computes ([`Terms::of`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Terms {
+    /// `A = I`, `B = 0` (every `Cst` proposal): `ĝ − (g + c)`.
+    Offset,
+    /// `B = 0` (the gaze-only models): `ĝ − (A g + c)`.
+    Gaze,
+    /// Every term.
+    Full,
+}
+
+impl Terms {
+    /// The fewest terms that give exactly the full residual for single-
+    /// precision rows `ry`, `rp`: a term whose coefficient is zero is ±0
+    /// when its column is finite, and adding ±0 (or multiplying by one)
+    /// changes a sum at most in the sign of a zero, which squaring erases.
+    fn of(ry: &[f32; WIDTH], rp: &[f32; WIDTH], finite: bool) -> Terms {
+        let no_head = ry[2] == 0.0 && ry[3] == 0.0 && rp[2] == 0.0 && rp[3] == 0.0;
+        if !(finite && no_head) {
+            Terms::Full
+        } else if ry[0] == 1.0 && ry[1] == 0.0 && rp[0] == 0.0 && rp[1] == 1.0 {
+            Terms::Offset
+        } else {
+            Terms::Gaze
+        }
+    }
+}
+
+/// [`Terms`] as a const parameter of the scan.
+const OFFSET: u8 = 0;
+const GAZE: u8 = 1;
+const FULL: u8 = 2;
+
 /// Computes every sample's squared residual (joint, yaw or pitch as `MODE`
 /// 0, 1, 2) into `residuals`. Stops early, returning `false`, once the
 /// residuals above `bound` carry more than half the weight: the proposal's
@@ -732,7 +776,9 @@ const REJECTION_SLACK: f32 = 1e-3;
 /// vectorises, then a branch-free eight-lane sum of the weights above the
 /// bound. On x86-64 machines with AVX2 the same code is compiled for 256-bit
 /// vectors and chosen at run time; the arithmetic (no FMA contraction), and
-/// so the result, is identical either way.
+/// so the result, is identical either way. Terms with a zero coefficient
+/// are left out when that gives the same residuals to the bit
+/// ([`Terms::of`]): a `Cst` proposal then costs less than half as much.
 fn scan<const MODE: u8>(
     columns: &ScanColumns,
     rows: &[[f64; WIDTH]; 2],
@@ -740,39 +786,58 @@ fn scan<const MODE: u8>(
     bound: f32,
     total: f64,
 ) -> bool {
+    let ry = rows[0].map(|v| v as f32);
+    let rp = rows[1].map(|v| v as f32);
+    match Terms::of(&ry, &rp, columns.finite) {
+        Terms::Offset => scan_terms::<MODE, OFFSET>(columns, &ry, &rp, residuals, bound, total),
+        Terms::Gaze => scan_terms::<MODE, GAZE>(columns, &ry, &rp, residuals, bound, total),
+        Terms::Full => scan_terms::<MODE, FULL>(columns, &ry, &rp, residuals, bound, total),
+    }
+}
+
+/// [`scan`] with the terms chosen: the AVX2 build when the CPU has it.
+#[inline(always)]
+fn scan_terms<const MODE: u8, const TERMS: u8>(
+    columns: &ScanColumns,
+    ry: &[f32; WIDTH],
+    rp: &[f32; WIDTH],
+    residuals: &mut [f32],
+    bound: f32,
+    total: f64,
+) -> bool {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { scan_avx2::<MODE>(columns, rows, residuals, bound, total) };
+        return unsafe { scan_avx2::<MODE, TERMS>(columns, ry, rp, residuals, bound, total) };
     }
-    scan_portable::<MODE>(columns, rows, residuals, bound, total)
+    scan_portable::<MODE, TERMS>(columns, ry, rp, residuals, bound, total)
 }
 
 /// [`scan`] compiled for AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn scan_avx2<const MODE: u8>(
+unsafe fn scan_avx2<const MODE: u8, const TERMS: u8>(
     columns: &ScanColumns,
-    rows: &[[f64; WIDTH]; 2],
+    ry: &[f32; WIDTH],
+    rp: &[f32; WIDTH],
     residuals: &mut [f32],
     bound: f32,
     total: f64,
 ) -> bool {
-    scan_portable::<MODE>(columns, rows, residuals, bound, total)
+    scan_portable::<MODE, TERMS>(columns, ry, rp, residuals, bound, total)
 }
 
 /// The body of [`scan`], inlined into each instruction-set variant.
 #[inline(always)]
-fn scan_portable<const MODE: u8>(
+fn scan_portable<const MODE: u8, const TERMS: u8>(
     columns: &ScanColumns,
-    rows: &[[f64; WIDTH]; 2],
+    ry: &[f32; WIDTH],
+    rp: &[f32; WIDTH],
     residuals: &mut [f32],
     bound: f32,
     total: f64,
 ) -> bool {
     let half = (0.5 * total) as f32 * (1.0 + REJECTION_SLACK);
-    let ry = rows[0].map(|v| v as f32);
-    let rp = rows[1].map(|v| v as f32);
     // Every column cut to the same number of lanes, so that indexing by
     // `step` needs no bounds check.
     let steps = columns.len.div_ceil(LANES);
@@ -786,13 +851,23 @@ fn scan_portable<const MODE: u8>(
     let out = &mut residuals.as_chunks_mut::<LANES>().0[..steps];
     let mut above = [0.0f32; LANES];
     for step in 0..steps {
-        let (gy, gp, hy, hp, ty, tp, w) = (
-            &gy[step], &gp[step], &hy[step], &hp[step], &ty[step], &tp[step], &w[step],
-        );
+        let (gy, gp, ty, tp, w) = (&gy[step], &gp[step], &ty[step], &tp[step], &w[step]);
         let out = &mut out[step];
         for k in 0..LANES {
-            let dy = ty[k] - (ry[0] * gy[k] + ry[1] * gp[k] + ry[2] * hy[k] + ry[3] * hp[k] + ry[4]);
-            let dp = tp[k] - (rp[0] * gy[k] + rp[1] * gp[k] + rp[2] * hy[k] + rp[3] * hp[k] + rp[4]);
+            let (dy, dp) = match TERMS {
+                OFFSET => (ty[k] - (gy[k] + ry[4]), tp[k] - (gp[k] + rp[4])),
+                GAZE => (
+                    ty[k] - (ry[0] * gy[k] + ry[1] * gp[k] + ry[4]),
+                    tp[k] - (rp[0] * gy[k] + rp[1] * gp[k] + rp[4]),
+                ),
+                _ => {
+                    let (hy, hp) = (&hy[step], &hp[step]);
+                    (
+                        ty[k] - (ry[0] * gy[k] + ry[1] * gp[k] + ry[2] * hy[k] + ry[3] * hp[k] + ry[4]),
+                        tp[k] - (rp[0] * gy[k] + rp[1] * gp[k] + rp[2] * hy[k] + rp[3] * hp[k] + rp[4]),
+                    )
+                }
+            };
             let r = match MODE {
                 0 => dy * dy + dp * dp,
                 1 => dy * dy,
@@ -814,4 +889,128 @@ fn scan_portable<const MODE: u8>(
 fn weight_if_above(r: f32, w: f32, bound: f32) -> f32 {
     let mask = -i32::from(r > bound) as u32;
     f32::from_bits(w.to_bits() & mask)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Scan columns of `n` samples from `values` (cycled), with zeros and
+    /// signed zeros among them, and random positive weights.
+    fn columns(values: &[f32], weights: &[f32], n: usize) -> ScanColumns {
+        let pick = |offset: usize| -> Vec<f32> {
+            let mut column: Vec<f32> = (0..n).map(|i| values[(i * 7 + offset) % values.len()]).collect();
+            column.resize(n.div_ceil(LANES) * LANES, 0.0);
+            column
+        };
+        let mut weight: Vec<f32> = (0..n).map(|i| weights[i % weights.len()]).collect();
+        weight.resize(n.div_ceil(LANES) * LANES, 0.0);
+        let mut columns = ScanColumns {
+            gaze_yaw: pick(0),
+            gaze_pitch: pick(1),
+            head_yaw: pick(2),
+            head_pitch: pick(3),
+            target_yaw: pick(4),
+            target_pitch: pick(5),
+            weight,
+            len: n,
+            finite: true,
+        };
+        columns.finite = [
+            &columns.gaze_yaw,
+            &columns.gaze_pitch,
+            &columns.head_yaw,
+            &columns.head_pitch,
+        ]
+        .iter()
+        .all(|c| c.iter().all(|v| v.is_finite()));
+        columns
+    }
+
+    /// Scans with the terms [`Terms::of`] picks and with every term; both
+    /// must give the same residuals to the bit and the same verdict.
+    fn same_as_full<const MODE: u8>(
+        columns: &ScanColumns,
+        ry: &[f32; WIDTH],
+        rp: &[f32; WIDTH],
+        bound: f32,
+    ) -> Result<Terms, TestCaseError> {
+        let padded = columns.len.div_ceil(LANES) * LANES;
+        let total: f64 = columns.weight.iter().map(|w| f64::from(*w)).sum();
+        let (mut full, mut chosen) = (vec![0.0f32; padded], vec![0.0f32; padded]);
+        let complete_full = scan_portable::<MODE, FULL>(columns, ry, rp, &mut full, bound, total);
+        let terms = Terms::of(ry, rp, columns.finite);
+        let complete = match terms {
+            Terms::Offset => scan_portable::<MODE, OFFSET>(columns, ry, rp, &mut chosen, bound, total),
+            Terms::Gaze => scan_portable::<MODE, GAZE>(columns, ry, rp, &mut chosen, bound, total),
+            Terms::Full => scan_portable::<MODE, FULL>(columns, ry, rp, &mut chosen, bound, total),
+        };
+        prop_assert_eq!(complete, complete_full);
+        // Where the full scan stopped early, the other did too, at the
+        // same block; compare what both wrote.
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        prop_assert_eq!(bits(&chosen), bits(&full), "{:?}", terms);
+        Ok(terms)
+    }
+
+    fn value() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            Just(0.0f32),
+            Just(-0.0f32),
+            -1.5f32..1.5,
+            (-1.5f32..1.5).prop_map(|v| v * 1e-30),
+        ]
+    }
+
+    /// Rows of a `Cst`, gaze-only or full proposal (the kind chosen by
+    /// `kind`), with coefficients that may be zero or minus zero.
+    fn rows(kind: u8, c: [f32; 10]) -> ([f32; WIDTH], [f32; WIDTH]) {
+        match kind % 3 {
+            0 => ([1.0, 0.0, 0.0, 0.0, c[4]], [0.0, 1.0, 0.0, 0.0, c[9]]),
+            1 => ([c[0], c[1], 0.0, -0.0, c[4]], [c[5], c[6], -0.0, 0.0, c[9]]),
+            _ => ([c[0], c[1], c[2], c[3], c[4]], [c[5], c[6], c[7], c[8], c[9]]),
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 3_000, ..ProptestConfig::default() })]
+
+        #[test]
+        fn scans_without_zero_terms_equal_the_full_scan(
+            values in prop::collection::vec(value(), 1..40),
+            weights in prop::collection::vec(0.001f32..1.0, 1..20),
+            n in 1usize..300,
+            kind in 0u8..3,
+            c in prop::array::uniform10(value()),
+            bound in prop_oneof![Just(f32::INFINITY), 0.0f32..2.0],
+        ) {
+            let columns = columns(&values, &weights, n);
+            let (ry, rp) = rows(kind, c);
+            let terms = same_as_full::<0>(&columns, &ry, &rp, bound)?;
+            same_as_full::<1>(&columns, &ry, &rp, bound)?;
+            same_as_full::<2>(&columns, &ry, &rp, bound)?;
+            let expected = match kind {
+                0 => Terms::Offset,
+                1 => Terms::Gaze,
+                _ => terms,
+            };
+            prop_assert_eq!(terms, expected);
+        }
+    }
+
+    #[test]
+    fn a_column_that_is_not_finite_keeps_every_term() {
+        let mut columns = columns(&[0.5, -0.25, 0.0], &[1.0], 20);
+        let (ry, rp) = rows(0, [0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, -0.2]);
+        assert_eq!(Terms::of(&ry, &rp, columns.finite), Terms::Offset);
+        columns.head_yaw[3] = f32::INFINITY;
+        columns.finite = false;
+        // 0 · ∞ is NaN: the full residual of that sample is NaN, and only
+        // the full scan computes it so.
+        assert_eq!(Terms::of(&ry, &rp, columns.finite), Terms::Full);
+        let mut residuals = vec![0.0; 24];
+        scan_portable::<0, FULL>(&columns, &ry, &rp, &mut residuals, f32::INFINITY, 20.0);
+        assert!(residuals[3].is_nan());
+    }
 }
