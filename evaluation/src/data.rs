@@ -5,11 +5,12 @@
 
 use crate::error::EvalError;
 use crate::session::{LabelSource, SessionAdapter, SessionSink};
-use crate::source::{display_name, open_records};
+use crate::source::{detect_format, display_name, open_records, InputFormat, PARSE_AHEAD_LINES};
 use gazecal_engine::geometry::Angles;
 use gazecal_engine::metrics::Annotation;
 use gazecal_engine::prior::{oracle_label, LabelConfig, Labelled, UserFrame};
 use gazecal_engine::{Sample, TargetId, TargetView, Vfoa};
+use gazecal_recording::{Record, RecordingReader};
 use std::path::Path;
 
 /// One user's frames, column by column, in time order.
@@ -201,9 +202,13 @@ impl SessionSink for Collector {
 /// Reads the recording at `path` once, streaming, and returns its users'
 /// data in order of first frame. `fps` is used for idiap-txt files.
 ///
-/// (Handing the parsed records to a second thread was measured: no faster,
-/// since parsing dominates and the records' strings are then freed across
-/// threads.)
+/// A session recording is read pipelined
+/// ([`RecordingReader::try_for_each_pipelined`]): the session adapter
+/// works on one block of records while the next is read and parsed on the
+/// other cores. (Handing the parsed records one by one to a second thread
+/// was measured before: no faster, since the records' strings are then
+/// freed across threads; here a block's records stay on the thread that
+/// adapts them.)
 pub fn collect_recording(
     path: &Path,
     fps: f64,
@@ -217,16 +222,28 @@ pub fn collect_recording(
         recording_index,
         users: Vec::new(),
     };
-    for (k, record) in open_records(path, fps)?.enumerate() {
-        let record = record?;
+    let mut k = 0u64;
+    let mut take = |record: Record| {
+        k += 1;
         adapter
             .push(&record, &mut collector)
             .map_err(|e| EvalError::Session {
                 file: name.clone(),
-                record: k as u64 + 1,
+                record: k,
                 t: record.t(),
                 message: e.0,
-            })?;
+            })
+    };
+    match detect_format(path) {
+        InputFormat::Session => {
+            let reader = RecordingReader::open(path)?.parse_ahead(PARSE_AHEAD_LINES);
+            reader.try_for_each_pipelined(take)?;
+        }
+        InputFormat::IdiapTxt => {
+            for record in open_records(path, fps)? {
+                take(record?)?;
+            }
+        }
     }
     Ok(collector.users)
 }

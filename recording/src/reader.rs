@@ -51,10 +51,6 @@ pub struct RecordingReader<R> {
 struct Ahead {
     /// Lines per block; 0 or 1 reads line by line.
     lines: usize,
-    /// The text of the block's lines, one after the other.
-    text: Vec<u8>,
-    /// Where each line of `text` ends.
-    ends: Vec<usize>,
     /// The lines parsed, in order.
     parsed: VecDeque<Parsed>,
     /// A read error met after the lines in `parsed`, with its line number.
@@ -224,25 +220,42 @@ impl<R: BufRead> RecordingReader<R> {
     /// nothing more (no line, no error).
     fn read_block(&mut self) -> bool {
         let ahead = &mut self.ahead;
-        ahead.text.clear();
-        ahead.ends.clear();
-        while ahead.ends.len() < ahead.lines {
-            match self.source.read_until(b'\n', &mut ahead.text) {
+        let block = Block::read(&mut self.source, ahead.lines, &mut ahead.lines_read);
+        ahead.parsed.extend(block.parsed);
+        ahead.failed = block.failed;
+        !ahead.parsed.is_empty() || ahead.failed.is_some()
+    }
+}
+
+/// Lines read and parsed together, with the read error that ended them.
+struct Block {
+    parsed: Vec<Parsed>,
+    /// A read error met after the lines in `parsed`, with its line number.
+    failed: Option<(u64, std::io::Error)>,
+}
+
+impl Block {
+    /// Reads up to `lines` lines of `source` (counting them in
+    /// `lines_read`) and parses them in parallel on rayon's pool.
+    fn read(source: &mut impl BufRead, lines: usize, lines_read: &mut u64) -> Block {
+        let (mut text, mut ends) = (Vec::new(), Vec::with_capacity(lines));
+        let mut failed = None;
+        while ends.len() < lines {
+            match source.read_until(b'\n', &mut text) {
                 Ok(0) => break,
                 Ok(_) => {
-                    if ahead.text.last() == Some(&b'\n') {
-                        ahead.text.pop();
+                    if text.last() == Some(&b'\n') {
+                        text.pop();
                     }
-                    ahead.ends.push(ahead.text.len());
-                    ahead.lines_read += 1;
+                    ends.push(text.len());
+                    *lines_read += 1;
                 }
                 Err(error) => {
-                    ahead.failed = Some((ahead.lines_read + 1, error));
+                    failed = Some((*lines_read + 1, error));
                     break;
                 }
             }
         }
-        let (text, ends) = (&ahead.text, &ahead.ends);
         let parsed: Vec<Parsed> = (0..ends.len())
             .into_par_iter()
             .with_min_len(64)
@@ -251,8 +264,90 @@ impl<R: BufRead> RecordingReader<R> {
                 parse_line(&text[start..ends[i]])
             })
             .collect();
-        ahead.parsed.extend(parsed);
-        !ahead.parsed.is_empty() || ahead.failed.is_some()
+        Block { parsed, failed }
+    }
+
+    /// True when the block holds neither a line nor an error: the end.
+    fn is_end(&self) -> bool {
+        self.parsed.is_empty() && self.failed.is_none()
+    }
+}
+
+impl<R: BufRead + Send> RecordingReader<R> {
+    /// Hands every remaining record to `f`, in order, while the next block
+    /// of lines is read and parsed on rayon's other threads: what the
+    /// iterator does with [`parse_ahead`](Self::parse_ahead), but with the
+    /// caller's work on one block overlapping the parse of the next (the
+    /// iterator parses a block only once the caller has taken every record
+    /// of the one before, leaving the other cores idle meanwhile).
+    ///
+    /// Stops at the first error, which is exactly the one the iterator
+    /// would yield (same line, same field, same problem), or the first
+    /// error of `f`. Blocks have the [`parse_ahead`](Self::parse_ahead)
+    /// size, at least 64 lines. Waiting on the next block never blocks a
+    /// rayon thread: the two halves run under `rayon::join`, whose waiting
+    /// side takes on other work. Memory is two blocks of lines and records.
+    pub fn try_for_each_pipelined<E, F>(mut self, mut f: F) -> Result<(), E>
+    where
+        E: From<ReadError> + Send,
+        F: FnMut(Record) -> Result<(), E> + Send,
+    {
+        if self.done {
+            return Ok(());
+        }
+        // Whatever the iterator had already read ahead comes first.
+        while !self.ahead.parsed.is_empty() || self.ahead.failed.is_some() {
+            match self.read_record_ahead() {
+                Ok(Some(record)) => f(record)?,
+                Ok(None) => return Ok(()),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let lines = self.ahead.lines.max(64);
+        let RecordingReader {
+            mut source,
+            name,
+            mut line,
+            mut validator,
+            ahead: Ahead { mut lines_read, .. },
+            ..
+        } = self;
+        let mut block = Block::read(&mut source, lines, &mut lines_read);
+        while !block.is_end() {
+            let Block { parsed, failed } = block;
+            // Nothing is read after a read error.
+            let more = failed.is_none();
+            let (taken, next) = rayon::join(
+                || -> Result<(), E> {
+                    for parsed in parsed {
+                        line += 1;
+                        let record =
+                            parsed.map_err(|(field, problem)| ReadError::new(&name, line, field, problem))?;
+                        let Some(record) = record else {
+                            continue;
+                        };
+                        validator
+                            .accept(&record, line)
+                            .map_err(|(field, problem)| ReadError::new(&name, line, Some(field), problem))?;
+                        f(record)?;
+                    }
+                    match failed {
+                        Some((at, error)) => Err(ReadError::new(&name, at, None, Problem::Io(error)).into()),
+                        None => Ok(()),
+                    }
+                },
+                || match more {
+                    true => Block::read(&mut source, lines, &mut lines_read),
+                    false => Block {
+                        parsed: Vec::new(),
+                        failed: None,
+                    },
+                },
+            );
+            taken?;
+            block = next;
+        }
+        Ok(())
     }
 }
 

@@ -1,6 +1,6 @@
 //! Every malformed input is refused with the right line number and field.
 
-use gazecal_recording::{Record, RecordingReader, TruthVfoa};
+use gazecal_recording::{ReadError, Record, RecordingReader, TruthVfoa};
 
 const HEADER: &str = r#"{"type":"header","format":"gaze-session","version":1,"name":"m"}"#;
 const TARGET: &str = r#"{"type":"target","t":1.0,"id":"p2","kind":"person","pos":[0.8,1.1,2.0]}"#;
@@ -29,7 +29,25 @@ fn read(text: &str) -> Result<Vec<Record>, String> {
             "blocks of {block} lines"
         );
     }
-    by_line.into_iter().map(|(item, _)| item).collect()
+    let expected: Result<Vec<Record>, String> = by_line.into_iter().map(|(item, _)| item).collect();
+    let mut records = Vec::new();
+    let pipelined = open()?.try_for_each_pipelined(|record| {
+        records.push(record);
+        Ok::<(), Text>(())
+    });
+    let pipelined = pipelined.map(|()| records).map_err(|Text(e)| e);
+    assert_eq!(pipelined, expected, "pipelined");
+    expected
+}
+
+/// An error as its message, for [`RecordingReader::try_for_each_pipelined`].
+#[derive(Debug)]
+struct Text(String);
+
+impl From<ReadError> for Text {
+    fn from(e: ReadError) -> Self {
+        Text(e.to_string())
+    }
 }
 
 fn lines(body: &[&str]) -> String {
