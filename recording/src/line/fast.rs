@@ -7,8 +7,9 @@
 //!
 //! It never decides that a line is wrong: on anything beyond that grammar
 //! (an escape, a control character, a nested object, an array element that
-//! is not a number, a number whose digits overflow `u64` or whose exponent
-//! has more than four digits, a number out of `f64` range, any syntax
+//! is not a number, a number with more than 19 digits after its leading
+//! zeros (which might overflow serde_json's `u64`) or whose exponent has
+//! more than four digits, a number out of `f64` range, any syntax
 //! error) it gives up, and the caller parses the line again through
 //! serde_json, which produces the record or the error exactly as before.
 //!
@@ -166,28 +167,27 @@ impl<'a> Cursor<'a> {
     fn number(&mut self) -> Option<f64> {
         let start = self.pos;
         let negative = self.eat(b'-').is_some();
-        let mut significand: u64 = 0;
+        let int_start = self.pos;
         match self.next()? {
             b'0' => {
                 if matches!(self.peek(), Some(b'0'..=b'9')) {
                     return None; // a leading zero: serde_json's error
                 }
             }
-            c @ b'1'..=b'9' => {
-                significand = u64::from(c - b'0');
-                self.digits(&mut significand)?;
-            }
+            b'1'..=b'9' => self.skip_digits(),
             _ => return None,
         }
+        let int_end = self.pos;
         let mut integer = true;
         if self.eat(b'.').is_some() {
             integer = false;
             let before = self.pos;
-            self.digits(&mut significand)?;
+            self.skip_digits();
             if self.pos == before {
                 return None;
             }
         }
+        let digits_end = self.pos;
         if let Some(b'e' | b'E') = self.peek() {
             integer = false;
             self.pos += 1;
@@ -195,17 +195,31 @@ impl<'a> Cursor<'a> {
                 self.pos += 1;
             }
             let before = self.pos;
-            while let Some(b'0'..=b'9') = self.peek() {
-                self.pos += 1;
-            }
+            self.skip_digits();
             let digits = self.pos - before;
             if digits == 0 || digits > 4 {
                 return None;
             }
         }
+        // serde_json gathers the digits (point left out) into a u64 and
+        // takes another path once they overflow it: leave those to it. At
+        // most 19 digits after the leading zeros cannot overflow.
+        let digits = &self.bytes[int_start..digits_end];
+        let significant = digits
+            .iter()
+            .skip_while(|b| matches!(b, b'0' | b'.'))
+            .filter(|b| **b != b'.')
+            .count();
+        if significant > 19 {
+            return None;
+        }
         let value = if integer {
             // serde_json: a u64, or a negative i64, or (for -0 and below
             // i64::MIN) the negated u64 as a float.
+            let mut significand: u64 = 0;
+            for &c in &self.bytes[int_start..int_end] {
+                significand = significand * 10 + u64::from(c - b'0');
+            }
             if !negative {
                 significand as f64
             } else {
@@ -222,15 +236,12 @@ impl<'a> Cursor<'a> {
         value.is_finite().then_some(value)
     }
 
-    /// Appends decimal digits to `significand`; `None` once it would
-    /// overflow a `u64` (serde_json then takes its slow exact path).
+    /// Skips decimal digits.
     #[inline]
-    fn digits(&mut self, significand: &mut u64) -> Option<()> {
-        while let Some(c @ b'0'..=b'9') = self.peek() {
-            *significand = significand.checked_mul(10)?.checked_add(u64::from(c - b'0'))?;
+    fn skip_digits(&mut self) {
+        while let Some(b'0'..=b'9') = self.peek() {
             self.pos += 1;
         }
-        Some(())
     }
 }
 
