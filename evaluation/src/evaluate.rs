@@ -13,9 +13,10 @@ use crate::protocol::{choice_name, rows, task_seed, EvalConfig, Method, Mode, Ro
 use crate::report::{EvalReport, RowReport, UserReport, FORMAT, VERSION};
 use crate::score::ScoringTable;
 use crate::source::display_name;
-use gazecal_engine::SampleSet;
+use gazecal_engine::{ModelChoice, SampleSet};
 use rayon::prelude::*;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// One scored user with what its rows were fitted on.
@@ -51,6 +52,53 @@ struct Prepared {
 
 fn set_of(labels: &[LabelEntry]) -> SampleSet {
     labels.iter().map(|l| l.sample).collect()
+}
+
+/// The tasks' indices, the likely longest first: the automatic choice's
+/// rows (nine fold fits and a final one each) before the fixed models, the
+/// larger sample sets first within each, the uncalibrated baseline last.
+/// Started in this order, the last task to finish is a short one, so both
+/// cores stay busy until the end (results do not depend on the order:
+/// each task has its own generator).
+fn longest_first(tasks: &[(usize, usize)], rows: &[Row], prepared: &[Prepared]) -> Vec<usize> {
+    let cost = |&(u, r): &(usize, usize)| {
+        let row = &rows[r];
+        let set = match row.method {
+            Method::Oracle => &prepared[u].oracle_set,
+            _ => &prepared[u].prior_set,
+        };
+        match row.model {
+            None => 0,
+            Some(ModelChoice::Auto) => 10 * set.len() + 1,
+            Some(ModelChoice::Fixed(_)) => set.len() + 1,
+        }
+    };
+    let mut order: Vec<usize> = (0..tasks.len()).collect();
+    // A stable sort: equal costs keep the report order.
+    order.sort_by_key(|&t| std::cmp::Reverse(cost(&tasks[t])));
+    order
+}
+
+/// Runs `task(t)` for every `t` of `order` on rayon's threads, each thread
+/// taking the next task of `order` when it is free (rather than rayon's
+/// halving of the range, which would start the longest tasks last on one
+/// thread); returns the results by task index (`count` tasks).
+fn run_in_order<T: Send>(order: &[usize], count: usize, task: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let next = AtomicUsize::new(0);
+    let workers = rayon::current_num_threads().clamp(1, order.len().max(1));
+    let mut done: Vec<(usize, T)> = (0..workers)
+        .into_par_iter()
+        .flat_map_iter(|_| {
+            let mut mine = Vec::new();
+            while let Some(&t) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+                mine.push((t, task(t)));
+            }
+            mine
+        })
+        .collect();
+    done.sort_unstable_by_key(|(t, _)| *t);
+    debug_assert!(done.len() == count && done.iter().enumerate().all(|(i, (t, _))| i == *t));
+    done.into_iter().map(|(_, result)| result).collect()
 }
 
 /// Reads every recording (in parallel, each streamed) and returns their
@@ -161,35 +209,34 @@ pub fn evaluate(
         .flat_map(|u| (0..rows.len()).map(move |r| (u, r)))
         .collect();
     progress.start("calibrating", tasks.len() as u64);
-    let results: Vec<UserResult> = tasks
-        .par_iter()
-        .map(|&(u, r)| {
-            let (user, prep, row) = (&users[u], &prepared[u], &rows[r]);
-            let seed = task_seed(config.seed, user.recording_index, user.user_index, row);
-            let frames = &user.frames;
-            let result = match (row.method, row.model, config.mode) {
-                (Method::Baseline, _, _) | (_, None, _) => baseline(frames, &prep.table),
-                (method, Some(choice), Mode::Offline) => {
-                    let set = if method == Method::Oracle {
-                        &prep.oracle_set
-                    } else {
-                        &prep.prior_set
-                    };
-                    offline(set, choice, frames, &prep.table, config, seed)
-                }
-                (method, Some(choice), Mode::Online) => {
-                    let labels = if method == Method::Oracle {
-                        &prep.oracle
-                    } else {
-                        &user.weak
-                    };
-                    online(labels, choice, frames, &prep.table, config, seed)
-                }
-            };
-            progress.advance(1);
-            result
-        })
-        .collect();
+    let order = longest_first(&tasks, &rows, &prepared);
+    let results: Vec<UserResult> = run_in_order(&order, tasks.len(), |t| {
+        let (u, r) = tasks[t];
+        let (user, prep, row) = (&users[u], &prepared[u], &rows[r]);
+        let seed = task_seed(config.seed, user.recording_index, user.user_index, row);
+        let frames = &user.frames;
+        let result = match (row.method, row.model, config.mode) {
+            (Method::Baseline, _, _) | (_, None, _) => baseline(frames, &prep.table),
+            (method, Some(choice), Mode::Offline) => {
+                let set = if method == Method::Oracle {
+                    &prep.oracle_set
+                } else {
+                    &prep.prior_set
+                };
+                offline(set, choice, frames, &prep.table, config, seed)
+            }
+            (method, Some(choice), Mode::Online) => {
+                let labels = if method == Method::Oracle {
+                    &prep.oracle
+                } else {
+                    &user.weak
+                };
+                online(labels, choice, frames, &prep.table, config, seed)
+            }
+        };
+        progress.advance(1);
+        result
+    });
     progress.finish();
     timings.push(("calibrate and score", started.elapsed().as_secs_f64()));
 
