@@ -40,15 +40,30 @@ pub struct ScoringTable {
     target_vecs: Vec<Vector3<f64>>,
     /// VFOA threshold, radians.
     threshold: f64,
+    /// `cos τ ∓ COS_MARGIN`, when `0 < τ < π/2`: a nearest target whose
+    /// dot product with the gaze is below the first is surely beyond the
+    /// threshold, above the second surely within it (see [`COS_MARGIN`]).
+    cos_band: Option<(f64, f64)>,
 }
+
+/// How far the dot product of two unit vectors must be from `cos τ` for
+/// the VFOA test to be decided without the angle: the computed dot and
+/// angle are each within ~1e-14 of the exact ones, so a dot product more
+/// than 1e-6 from `cos τ` puts the computed angle on the same side of `τ`
+/// (by at least 1e-6 / sin τ − 1e-14). The test then decides exactly as
+/// computing the angle would, and one `atan2` per scored frame is saved.
+const COS_MARGIN: f64 = 1e-6;
 
 impl ScoringTable {
     /// Prepares `frames`, predicting VFOA with `threshold` (radians).
     /// Blink frames and frames with neither an annotation nor a measured
     /// gaze are left out.
     pub fn new(frames: &FrameTable, threshold: f64) -> Self {
+        let cos_band = (threshold > 0.0 && threshold < std::f64::consts::FRAC_PI_2)
+            .then(|| (threshold.cos() - COS_MARGIN, threshold.cos() + COS_MARGIN));
         let mut table = ScoringTable {
             threshold,
+            cos_band,
             ..Self::default()
         };
         for i in 0..frames.len() {
@@ -150,11 +165,17 @@ impl ScoringTable {
                 best = Some((k, dot));
             }
         }
-        match best {
-            Some((k, _)) if vector_angle(g, &self.target_vecs[start + k]) < self.threshold => {
-                Vfoa::Target(self.target_ids[start + k])
-            }
-            _ => Vfoa::Aversion,
+        let Some((k, dot)) = best else {
+            return Vfoa::Aversion;
+        };
+        let within = match self.cos_band {
+            Some((below, _)) if dot < below => false,
+            Some((_, above)) if dot > above => true,
+            _ => vector_angle(g, &self.target_vecs[start + k]) < self.threshold,
+        };
+        match within {
+            true => Vfoa::Target(self.target_ids[start + k]),
+            false => Vfoa::Aversion,
         }
     }
 
@@ -227,5 +248,91 @@ impl Stepper<'_> {
     /// The scores so far.
     pub fn scores(&self) -> Scores {
         self.acc.scores()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gazecal_engine::geometry::angles;
+    use gazecal_engine::TargetView;
+    use rand::{Rng, SeedableRng};
+
+    /// One frame seeing `targets`, annotated with the first.
+    fn table(targets: &[Angles], threshold: f64) -> ScoringTable {
+        let views: Vec<TargetView> = (targets.iter().enumerate())
+            .map(|(i, &direction)| TargetView {
+                id: TargetId(i as u32),
+                direction,
+            })
+            .collect();
+        let frames = FrameTable {
+            t: vec![0.0],
+            gaze: vec![angles(0.0, 0.0)],
+            head: vec![angles(0.0, 0.0)],
+            blink: vec![false],
+            vfoa: vec![Some(Vfoa::Target(TargetId(0)))],
+            truth_gaze: vec![None],
+            view_start: vec![0],
+            views,
+        };
+        ScoringTable::new(&frames, threshold)
+    }
+
+    /// The prediction by the angle alone, as before the dot-product band.
+    fn by_angle(table: &ScoringTable, g: &Vector3<f64>) -> Vfoa {
+        let f = &table.frames[0];
+        let (start, end) = (f.start as usize, f.end as usize);
+        let mut best: Option<(usize, f64)> = None;
+        for (k, v) in table.target_vecs[start..end].iter().enumerate() {
+            let dot = g.dot(v);
+            if best.is_none_or(|(_, b)| dot > b) {
+                best = Some((k, dot));
+            }
+        }
+        match best {
+            Some((k, _)) if vector_angle(g, &table.target_vecs[start + k]) < table.threshold => {
+                Vfoa::Target(table.target_ids[start + k])
+            }
+            _ => Vfoa::Aversion,
+        }
+    }
+
+    #[test]
+    fn the_dot_product_band_predicts_as_the_angle_does() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mut decided_by_dot = 0;
+        for case in 0..20_000 {
+            let threshold = [10f64, 1.0, 45.0, 89.0, 120.0][case % 5].to_radians();
+            let targets: Vec<Angles> = (0..1 + case % 4)
+                .map(|_| angles(rng.random_range(-1.2..1.2), rng.random_range(-0.8..0.8)))
+                .collect();
+            let table = table(&targets, threshold);
+            // Gaze anywhere, or at the threshold's edge of a target, give or
+            // take a few ulps to a few micro-radians.
+            let gaze = match case % 3 {
+                0 => angles(rng.random_range(-1.5..1.5), rng.random_range(-1.0..1.0)),
+                _ => {
+                    let off = threshold + [0.0, 1e-15, -1e-15, 3e-9, -3e-9, 1e-5][case % 6];
+                    let turn: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                    angles(targets[0].x + off * turn.cos(), targets[0].y + off * turn.sin())
+                }
+            };
+            let g = direction(gaze);
+            let f = table.frames[0];
+            assert_eq!(table.predict(&f, &g), by_angle(&table, &g), "case {case}");
+            if let Some((below, above)) = table.cos_band {
+                let best = table
+                    .target_vecs
+                    .iter()
+                    .map(|v| g.dot(v))
+                    .fold(f64::MIN, f64::max);
+                decided_by_dot += usize::from(best < below || best > above);
+            }
+        }
+        assert!(
+            decided_by_dot > 10_000,
+            "{decided_by_dot} decided by the dot product"
+        );
     }
 }
