@@ -693,21 +693,15 @@ fn weighted_median_of(
     }
     // Only residuals at or below the bound can be the median (it beats
     // the bound, or the proposal is not better): select among those.
-    // Branch-free (about half the residuals are kept, in random order, so
-    // a branch would be mispredicted half the time): every pair is written
-    // at the next free place, which only a kept one then claims; a pair
-    // left out adds exactly +0 to the kept weight.
     let weights = &scratch.shuffled_weights;
-    let pairs = &mut scratch.pairs[..n];
     let mut kept = 0;
     let mut kept_weight = 0.0;
-    for (r, w) in residuals[..n].iter().zip(&weights[..n]) {
-        let keep = *r <= bound;
-        if let Some(slot) = pairs.get_mut(kept) {
-            *slot = (f64::from(*r), *w);
+    for (r, w) in residuals[..n].iter().zip(weights) {
+        if *r <= bound {
+            scratch.pairs[kept] = (f64::from(*r), *w);
+            kept += 1;
+            kept_weight += *w;
         }
-        kept += usize::from(keep);
-        kept_weight += if keep { *w } else { 0.0 };
     }
     if kept_weight < 0.5 * total {
         return None;
