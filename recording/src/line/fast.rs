@@ -100,6 +100,18 @@ impl<'a> Cursor<'a> {
     fn string(&mut self) -> Option<&'a str> {
         self.eat(b'"')?;
         let start = self.pos;
+        // Eight bytes at a time while no quote, backslash or control
+        // character is among them (keys and ids are short, so usually the
+        // first word holds the closing quote).
+        while let Some(word) = self.bytes.get(self.pos..self.pos + 8) {
+            let mut eight = [0u8; 8];
+            eight.copy_from_slice(word);
+            let plain = plain_bytes(u64::from_le_bytes(eight));
+            self.pos += plain;
+            if plain < 8 {
+                break;
+            }
+        }
         loop {
             match *self.bytes.get(self.pos)? {
                 b'"' => break,
@@ -204,12 +216,18 @@ impl<'a> Cursor<'a> {
         // serde_json gathers the digits (point left out) into a u64 and
         // takes another path once they overflow it: leave those to it. At
         // most 19 digits after the leading zeros cannot overflow.
-        let digits = &self.bytes[int_start..digits_end];
-        let significant = digits
-            .iter()
-            .skip_while(|b| matches!(b, b'0' | b'.'))
-            .filter(|b| **b != b'.')
-            .count();
+        // The integer part has no leading zero but a lone one, so only a
+        // fraction after "0." can have leading zeros to discount.
+        let point = usize::from(digits_end > int_end);
+        let mut significant = digits_end - int_start - point;
+        if significant > 19 && self.bytes[int_start] == b'0' {
+            let zeros = self.bytes[int_start..digits_end]
+                .iter()
+                .take_while(|b| matches!(b, b'0' | b'.'))
+                .filter(|b| **b == b'0')
+                .count();
+            significant -= zeros;
+        }
         if significant > 19 {
             return None;
         }
@@ -243,6 +261,22 @@ impl<'a> Cursor<'a> {
             self.pos += 1;
         }
     }
+}
+
+/// How many of the eight bytes of `word` (little-endian: the first byte is
+/// the lowest) come before the first quote, backslash or control character
+/// (below 0x20). Each test marks the high bit of a byte that matches
+/// exactly; a borrow out of a matching byte can only mark the bytes after
+/// it, which do not count.
+#[inline]
+fn plain_bytes(word: u64) -> usize {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    const HIGH: u64 = 0x8080_8080_8080_8080;
+    let zero_byte = |v: u64| v.wrapping_sub(ONES) & !v & HIGH;
+    let quote = zero_byte(word ^ (ONES * u64::from(b'"')));
+    let backslash = zero_byte(word ^ (ONES * u64::from(b'\\')));
+    let control = word.wrapping_sub(ONES * 0x20) & !word & HIGH;
+    ((quote | backslash | control).trailing_zeros() / 8) as usize
 }
 
 #[cfg(test)]
@@ -386,6 +420,35 @@ mod tests {
                 }
                 s
             })
+    }
+
+    #[test]
+    fn plain_bytes_stops_at_the_first_quote_backslash_or_control_character() {
+        let stops = |b: u8| b == b'"' || b == b'\\' || b < 0x20;
+        for byte in 0..=255u8 {
+            for at in 0..8 {
+                let mut eight = *b"abcdefgh";
+                eight[at] = byte;
+                let expected = if stops(byte) { at } else { 8 };
+                assert_eq!(
+                    plain_bytes(u64::from_le_bytes(eight)),
+                    expected,
+                    "{byte:#x} at {at}"
+                );
+                // Whatever follows the first stop does not count, and any
+                // byte before it that is not a stop (non-ASCII too) passes.
+                for (before, after) in [(0x80u8, 0x00u8), (0xFF, 0x22), (0x20, 0x5C), (0x7F, 0x01)] {
+                    let mut word = [after; 8];
+                    word[..at].fill(before);
+                    word[at] = if stops(byte) { byte } else { b'"' };
+                    assert_eq!(
+                        plain_bytes(u64::from_le_bytes(word)),
+                        at,
+                        "{byte:#x} at {at} after {before:#x}"
+                    );
+                }
+            }
+        }
     }
 
     proptest! {
