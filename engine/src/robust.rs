@@ -380,16 +380,26 @@ fn fit<R: Rng + ?Sized>(
         scratch.sizes[1].push(size[1]);
     }
     let thresholds = filter_thresholds(&scratch.sizes, medians, subset, &mut scratch.residuals);
+    // Normal equations hold both axes' responses. With the joint residual
+    // both axes keep the same samples (same sizes, same threshold), so the
+    // two sets of equations would be identical: build the yaw one only.
+    let axes = match config.residual {
+        ResidualNorm::Joint => 1,
+        ResidualNorm::PerAxis => 2,
+    };
     let mut normal = [NormalEquations::new(), NormalEquations::new()];
     for i in 0..n {
         let (x, y) = regression_row(set, i, &design);
         for axis in 0..2 {
             let keep = scratch.sizes[axis][i] <= thresholds[axis];
             scratch.inliers[axis][i] = keep;
-            if keep {
+            if keep && axis < axes {
                 normal[axis].add(x, y);
             }
         }
+    }
+    if axes == 1 {
+        normal[1] = normal[0];
     }
     let yaw = normal[0].solve_axis(&design, 0);
     let pitch = normal[1].solve_axis(&design, 1);
