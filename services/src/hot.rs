@@ -247,7 +247,9 @@ pub fn run(
     let threshold = config.vfoa_threshold_deg.to_radians();
     let started = Instant::now();
     let mut last_work = Instant::now();
-    let mut last_unpark = Instant::now().checked_sub(UNPARK_EVERY).unwrap_or_else(Instant::now);
+    let mut last_unpark = Instant::now()
+        .checked_sub(UNPARK_EVERY)
+        .unwrap_or_else(Instant::now);
     let mut last_housekeeping = Instant::now();
     // Watermarks read but not forwarded yet (see below); kept across rounds.
     let mut marks = [Watermark::ZEROED; MARKS_PER_ROUND];
