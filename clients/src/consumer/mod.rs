@@ -32,4 +32,4 @@ mod wake;
 
 pub use corrected::CorrectedStream;
 pub use local::{correct, LocalCorrector};
-pub use wake::{wait_for, Wake};
+pub use wake::{timed_wait, wait_for, Wake};

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use gazecal_clients::clock::monotonic_ns;
-use gazecal_clients::consumer::{correct, wait_for, CorrectedStream, LocalCorrector, Wake};
+use gazecal_clients::consumer::{correct, timed_wait, wait_for, CorrectedStream, LocalCorrector, Wake};
 use gazecal_clients::convert::Outgoing;
 use gazecal_clients::outlet::{Flow, Outlet};
 use gazecal_clients::transport::{self, IpcNode};
@@ -741,7 +741,7 @@ fn estimator(spec: &Spec) -> Result<()> {
                             ack_timeouts += 1;
                             break 'ack;
                         };
-                        listener.timed_wait(|_| {}, left).context("ack wait")?;
+                        timed_wait(listener, left).context("ack wait")?;
                     }
                 }
             }
