@@ -143,6 +143,19 @@ impl ServiceNames {
         &self.clock
     }
 
+    /// The five input streams a calibration service reads (gaze, targets,
+    /// speech, actions, clock), each with an event service of the same name
+    /// that wakes it.
+    pub fn inputs(&self) -> [&str; 5] {
+        [
+            self.gaze(),
+            self.targets(),
+            self.speech(),
+            self.actions(),
+            self.clock(),
+        ]
+    }
+
     /// Every name, as `(stream, name)`.
     pub fn all(&self) -> [(&'static str, &str); 8] {
         [

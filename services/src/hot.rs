@@ -52,8 +52,6 @@ pub struct HotStats {
     pub ring_full: u64,
     /// Corrected frames published.
     pub published: u64,
-    /// Of those, published since consumers were last notified.
-    pub unnotified: u32,
 }
 
 impl HotStats {
@@ -65,7 +63,6 @@ impl HotStats {
             rejects: Rejects::new(log_interval_s),
             ring_full: 0,
             published: 0,
-            unnotified: 0,
         }
     }
 }
@@ -139,13 +136,7 @@ impl Ports {
             .open_or_create()
             .context("cannot open the control service")?;
         let mut listeners = Vec::new();
-        for name in [
-            names.gaze(),
-            names.targets(),
-            names.speech(),
-            names.actions(),
-            names.clock(),
-        ] {
+        for name in names.inputs() {
             listeners.push(event(name)?.listener_builder().create().context("listener")?);
         }
         Ok(Ports {
@@ -254,6 +245,8 @@ pub fn run(
     // Watermarks read but not forwarded yet (see below); kept across rounds.
     let mut marks = [Watermark::ZEROED; MARKS_PER_ROUND];
     let mut n_marks = 0;
+    // Corrected samples published since consumers were last notified.
+    let mut unnotified = 0u32;
     tracing::info!(prefix = config.prefix, capacity = config.capacity, "serving");
 
     while !stop.load(Ordering::Relaxed) {
@@ -410,7 +403,7 @@ pub fn run(
                 if frame.is_blink() {
                     out.flags |= CORRECTED_FLAG_BLINK;
                 }
-                publish(&ports, out, &mut stats)?;
+                publish(&ports, out, &mut stats, &mut unnotified)?;
             }
             forward(
                 to_calib,
@@ -422,7 +415,7 @@ pub fn run(
                 &mut stats,
             );
         }
-        notify(&ports, &mut stats);
+        notify(&ports, &mut unnotified);
         work += frames_read;
         cut |= frames_read == limit;
 
@@ -448,10 +441,10 @@ pub fn run(
                         let _ = ports.params_event.notify();
                     }
                 }
-                Outbound::Corrected(c) => publish(&ports, c, &mut stats)?,
+                Outbound::Corrected(c) => publish(&ports, c, &mut stats, &mut unnotified)?,
             }
         }
-        notify(&ports, &mut stats);
+        notify(&ports, &mut unnotified);
 
         let mut requests = 0;
         while requests < limit {
@@ -632,13 +625,18 @@ fn forward(to_calib: &mut rtrb::Producer<Inbound>, message: Inbound, stats: &mut
 
 /// Publishes a corrected sample; its consumers are notified by [`notify`]
 /// after the batch, or here once [`NOTIFY_BATCH`] samples wait.
-fn publish(ports: &Ports, mut out: CorrectedGaze, stats: &mut HotStats) -> anyhow::Result<()> {
+fn publish(
+    ports: &Ports,
+    mut out: CorrectedGaze,
+    stats: &mut HotStats,
+    unnotified: &mut u32,
+) -> anyhow::Result<()> {
     out.publish_ns = monotonic_ns();
     ports.corrected.send_copy(out).context("publish corrected gaze")?;
     stats.published += 1;
-    stats.unnotified += 1;
-    if stats.unnotified >= NOTIFY_BATCH {
-        notify(ports, stats);
+    *unnotified += 1;
+    if *unnotified >= NOTIFY_BATCH {
+        notify(ports, unnotified);
     }
     Ok(())
 }
@@ -651,10 +649,10 @@ const NOTIFY_BATCH: u32 = 16;
 
 /// Wakes the consumers of corrected gaze if samples were published since
 /// the last notification.
-fn notify(ports: &Ports, stats: &mut HotStats) {
-    if stats.unnotified > 0 {
+fn notify(ports: &Ports, unnotified: &mut u32) {
+    if *unnotified > 0 {
         let _ = ports.corrected_event.notify();
-        stats.unnotified = 0;
+        *unnotified = 0;
     }
 }
 

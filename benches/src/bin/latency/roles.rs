@@ -227,15 +227,7 @@ fn relay(spec: &Spec) -> Result<()> {
         .listener_builder()
         .create()
         .context("listener")?;
-    let corrected: Publisher<ipc::Service, CorrectedGaze, ()> =
-        transport::pub_sub::<CorrectedGaze>(&node, names.corrected(), &qos::CORRECTED)?
-            .publisher_builder()
-            .create()
-            .context("corrected publisher")?;
-    let notifier: Notifier<ipc::Service> = transport::event(&node, names.corrected())?
-        .notifier_builder()
-        .create()
-        .context("notifier")?;
+    let (corrected, notifier) = corrected_outlet(&node, &names)?;
     say("READY");
     while !stop.load(Ordering::Relaxed) {
         let got = match wait_for(wake, &listener, RELAY_POLL, || {
@@ -259,6 +251,22 @@ fn relay(spec: &Spec) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A relay's output: the corrected-gaze publisher and its notifier.
+fn corrected_outlet(
+    node: &IpcNode,
+    names: &ServiceNames,
+) -> Result<(Publisher<ipc::Service, CorrectedGaze, ()>, Notifier<ipc::Service>)> {
+    let publisher = transport::pub_sub::<CorrectedGaze>(node, names.corrected(), &qos::CORRECTED)?
+        .publisher_builder()
+        .create()
+        .context("corrected publisher")?;
+    let notifier = transport::event(node, names.corrected())?
+        .notifier_builder()
+        .create()
+        .context("notifier")?;
+    Ok((publisher, notifier))
 }
 
 /// Every sample queued on `sub`, read and dropped; how many.
@@ -295,13 +303,7 @@ fn context_relay(spec: &Spec, wake: Wake, stop: &AtomicBool) -> Result<()> {
         subscriber!(ActionEvent, names.actions(), qos::ACTIONS);
     let clock: Subscriber<ipc::Service, Watermark, ()> = subscriber!(Watermark, names.clock(), qos::CLOCK);
     let mut listeners = Vec::new();
-    for name in [
-        names.gaze(),
-        names.targets(),
-        names.speech(),
-        names.actions(),
-        names.clock(),
-    ] {
+    for name in names.inputs() {
         listeners.push(
             transport::event(&node, name)?
                 .listener_builder()
@@ -310,16 +312,7 @@ fn context_relay(spec: &Spec, wake: Wake, stop: &AtomicBool) -> Result<()> {
         );
     }
     let out = if spec.path.relay_forwards() {
-        let publisher: Publisher<ipc::Service, CorrectedGaze, ()> =
-            transport::pub_sub::<CorrectedGaze>(&node, names.corrected(), &qos::CORRECTED)?
-                .publisher_builder()
-                .create()
-                .context("corrected publisher")?;
-        let notifier: Notifier<ipc::Service> = transport::event(&node, names.corrected())?
-            .notifier_builder()
-            .create()
-            .context("notifier")?;
-        Some((publisher, notifier))
+        Some(corrected_outlet(&node, &names)?)
     } else {
         None
     };
