@@ -25,6 +25,17 @@ use roles::{ConsumerReport, EstimatorReport};
 use spec::{PathKind, Spec, WakeKind};
 
 const WAKES: [WakeKind; 3] = [WakeKind::Blocking, WakeKind::Spinning, WakeKind::Hybrid];
+/// Every path of full mode, floors first within each group, so every row's floor ran next to it.
+const ALL_PATHS: [PathKind; 8] = [
+    PathKind::RawRelay2hop,
+    PathKind::RawRelay2hopCtx,
+    PathKind::Corrected,
+    PathKind::UnixSocket2hop,
+    PathKind::RawRelay1hop,
+    PathKind::RawRelay1hopCtx,
+    PathKind::Local,
+    PathKind::UnixSocket1hop,
+];
 /// Users of the flat-out runs (one simulated meeting).
 const FLAT_USERS: usize = 4;
 /// Session seconds of a paced row's warm-up (sent at `roles::WARMUP_SPEED`× real time).
@@ -38,6 +49,10 @@ struct Options {
     paced_seconds: Option<f64>,
     frames: Option<u64>,
     paced_users: Option<usize>,
+    /// Only rows of these paths (`--paths a,b`), by their output names.
+    paths: Option<Vec<String>>,
+    /// Only rows with these wake policies (`--wakes a,b`).
+    wakes: Option<Vec<String>>,
     background_priority: gazecal_service::BackgroundPriority,
 }
 
@@ -58,6 +73,8 @@ fn main() -> Result<()> {
         paced_seconds: None,
         frames: None,
         paced_users: None,
+        paths: None,
+        wakes: None,
         background_priority: gazecal_service::BackgroundPriority::default(),
     };
     let mut it = args.iter();
@@ -68,6 +85,8 @@ fn main() -> Result<()> {
             "--paced-seconds" => options.paced_seconds = Some(it.next().context("value")?.parse()?),
             "--frames" => options.frames = Some(it.next().context("value")?.parse()?),
             "--paced-users" => options.paced_users = Some(it.next().context("value")?.parse()?),
+            "--paths" => options.paths = Some(name_list(it.next().context("--paths needs names")?)),
+            "--wakes" => options.wakes = Some(name_list(it.next().context("--wakes needs names")?)),
             "--background-priority" => {
                 let value = it
                     .next()
@@ -80,10 +99,13 @@ fn main() -> Result<()> {
             "-h" | "--help" => {
                 println!(
                     "latency [--quick] [--json] [--paced-seconds S] [--frames N] [--paced-users N] \
-                     [--background-priority idle|low|normal]\n\
+                     [--paths P,..] [--wakes W,..] [--background-priority idle|low|normal]\n\
                      Full mode: 100 000 flat-out frames and 60 s paced runs per row; \
                      --quick: a subset, short runs (< 1 min). --paced-users N: only the paced \
-                     rows, all with N users. --background-priority: the service's calibration \
+                     rows, all with N users. --paths corrected,raw_relay_2hop_ctx,...: only rows \
+                     of these paths (a row's floor runs only if listed). --wakes \
+                     blocking,spinning,hybrid: only rows with these wake-ups. \
+                     --background-priority: the service's calibration \
                      thread scheduling (default: the service's default, idle)."
                 );
                 return Ok(());
@@ -95,6 +117,21 @@ fn main() -> Result<()> {
 }
 
 // ---------------------------------------------------------------- plan
+
+/// `a,b,c` → its non-empty names.
+fn name_list(value: &str) -> Vec<String> {
+    value
+        .split(',')
+        .map(str::trim)
+        .filter(|n| !n.is_empty())
+        .map(String::from)
+        .collect()
+}
+
+/// Names for an error message.
+fn names<const N: usize>(all: [&str; N]) -> String {
+    all.join(", ")
+}
 
 struct Planned {
     path: PathKind,
@@ -111,17 +148,6 @@ fn plan(quick: bool) -> Vec<Planned> {
         users,
         rate_hz,
     };
-    // Floors first within each group, so every row's floor ran next to it.
-    let all_paths = [
-        PathKind::RawRelay2hop,
-        PathKind::RawRelay2hopCtx,
-        PathKind::Corrected,
-        PathKind::UnixSocket2hop,
-        PathKind::RawRelay1hop,
-        PathKind::RawRelay1hopCtx,
-        PathKind::Local,
-        PathKind::UnixSocket1hop,
-    ];
     if quick {
         for wake in WAKES {
             // The gaze-only floors only with blocking wake-ups (to stay under a minute).
@@ -161,13 +187,13 @@ fn plan(quick: bool) -> Vec<Planned> {
         return rows;
     }
     for wake in WAKES {
-        for path in all_paths {
+        for path in ALL_PATHS {
             rows.push(row(path, wake, FLAT_USERS, None));
         }
     }
     for users in [1, 8, 64] {
         for wake in WAKES {
-            for path in all_paths {
+            for path in ALL_PATHS {
                 rows.push(row(path, wake, users, Some(RATE_HZ)));
             }
         }
@@ -269,6 +295,31 @@ fn drive(options: &Options) -> Result<()> {
             p.users = users;
         }
         planned.dedup_by(|a, b| a.path == b.path && a.wake == b.wake);
+    }
+    if let Some(paths) = &options.paths {
+        for name in paths {
+            if !ALL_PATHS.iter().any(|p| p.name() == name) {
+                bail!(
+                    "--paths: unknown path {name:?} (one of {})",
+                    names(ALL_PATHS.map(PathKind::name))
+                );
+            }
+        }
+        planned.retain(|p| paths.iter().any(|n| n == p.path.name()));
+    }
+    if let Some(wakes) = &options.wakes {
+        for name in wakes {
+            if !WAKES.iter().any(|w| w.name() == name) {
+                bail!(
+                    "--wakes: unknown wake policy {name:?} (one of {})",
+                    names(WAKES.map(WakeKind::name))
+                );
+            }
+        }
+        planned.retain(|p| wakes.iter().any(|n| n == p.wake.name()));
+    }
+    if planned.is_empty() {
+        bail!("no row left to run after --paths / --wakes / --paced-users");
     }
     let mut rows: Vec<Row> = Vec::new();
     for (i, p) in planned.iter().enumerate() {
