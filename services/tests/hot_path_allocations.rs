@@ -1,0 +1,344 @@
+//! The hot path's own code allocates nothing: the service's IPC thread, fed
+//! a simulated four-person meeting over real iceoryx2 shared memory,
+//! correcting every frame and taking new parameters from the calibration
+//! thread as it refits, makes no heap allocation of its own once every user
+//! has joined — per frame, per context sample or per parameter handover.
+//!
+//! iceoryx2 0.10 itself does allocate on that thread, and this test shows
+//! where: every loan of a sample to publish (`Publisher::loan_uninit`, also
+//! inside `send_copy`) boxes a small shared state (48 bytes), and every
+//! `WaitSet` wait that sees events collects the fired descriptors and
+//! attachments into fresh `Vec`s. So the test does not demand zero
+//! allocations; it samples the allocations made while serving (about one
+//! in 32, at positions no periodic pattern can dodge), resolves each
+//! sample's backtrace, and fails on any allocation that was not made inside
+//! an iceoryx2 call — one of ours per frame would be about half of all
+//! allocations and could not escape a few hundred samples.
+//!
+//! The counting allocator counts only on the thread that runs
+//! `gazecal_service::run` (a thread-local flag), so the calibration thread,
+//! which allocates when a user's sample set grows, is not counted.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::backtrace::Backtrace;
+use std::cell::Cell;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use gazecal_clients::consumer::{CorrectedStream, Wake};
+use gazecal_clients::convert::{to_payload, Outgoing};
+use gazecal_clients::transport::{self, IpcNode};
+use gazecal_ipc_types::{qos, ServiceNames, StreamCode, Watermark};
+use gazecal_recording::Record;
+use gazecal_service::{BackgroundPriority, ServiceConfig, WakePolicy};
+use gazecal_simulator::Scenario;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+mod common;
+
+/// Counts the allocations (and reallocations) made on a thread whose
+/// [`COUNTED`] flag is set while [`WINDOW`] is open, and keeps the
+/// backtraces of a pseudo-random sample of them.
+struct Counting;
+
+thread_local! {
+    /// Whether this thread's allocations are counted.
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Whether the measured window is open.
+static WINDOW: AtomicBool = AtomicBool::new(false);
+/// Counted allocations in the window.
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+/// Backtraces of the sampled allocations (unresolved until printed).
+static SAMPLES: Mutex<Vec<Backtrace>> = Mutex::new(Vec::new());
+/// One allocation in `SAMPLE_ONE_IN` is sampled, by a hash of its number.
+const SAMPLE_ONE_IN: u64 = 32;
+/// At most this many backtraces are kept.
+const MAX_SAMPLES: usize = 400;
+
+fn note() {
+    if !WINDOW.load(Ordering::Relaxed) || !COUNTED.try_with(Cell::get).unwrap_or(false) {
+        return;
+    }
+    let n = ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    if !n
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .rotate_left(29)
+        .is_multiple_of(SAMPLE_ONE_IN)
+    {
+        return;
+    }
+    // What capturing allocates is neither counted nor sampled.
+    COUNTED.set(false);
+    let backtrace = Backtrace::force_capture();
+    if let Ok(mut samples) = SAMPLES.lock() {
+        if samples.len() < MAX_SAMPLES {
+            samples.push(backtrace);
+        }
+    }
+    COUNTED.set(true);
+}
+
+/// Whether a resolved backtrace shows an allocation made inside an
+/// iceoryx2 call: walking out from the allocator, the first frame of a
+/// named crate is iceoryx2's (any of its crates), not gazecal's.
+fn inside_iceoryx2(backtrace: &str) -> bool {
+    for line in backtrace.lines() {
+        let Some((index, symbol)) = line.trim_start().split_once(": ") else {
+            continue;
+        };
+        if index.parse::<u32>().is_err() {
+            continue;
+        }
+        let symbol = symbol.trim_start_matches('<');
+        if symbol.starts_with("iceoryx2") {
+            return true;
+        }
+        if symbol.starts_with("gazecal") {
+            return false;
+        }
+    }
+    false
+}
+
+// SAFETY: every call is forwarded to `System` unchanged; counting touches
+// only atomics and a const-initialised thread-local without a destructor.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: Counting = Counting;
+
+/// A publisher and its notifier on one input stream; sends without
+/// notifying, so that the test decides how many wake-ups there are.
+struct Input<T: core::fmt::Debug + ZeroCopySend + 'static> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    pending: bool,
+}
+
+impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Input<T> {
+    fn open(node: &IpcNode, name: &str, qos: &qos::PubSub) -> Input<T> {
+        let service = transport::pub_sub::<T>(node, name, qos).unwrap();
+        let started = Instant::now();
+        while service.dynamic_config().number_of_subscribers() < 1 {
+            assert!(
+                started.elapsed() < Duration::from_secs(10),
+                "the service did not subscribe to {name}"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let publisher = service.publisher_builder().create().unwrap();
+        publisher.update_connections().unwrap();
+        let notifier = transport::event(node, name)
+            .unwrap()
+            .notifier_builder()
+            .create()
+            .unwrap();
+        Input {
+            publisher,
+            notifier,
+            pending: false,
+        }
+    }
+
+    fn send(&mut self, payload: T) {
+        self.publisher.send_copy(payload).unwrap();
+        self.pending = true;
+    }
+
+    /// Notifies once if anything was sent since the last call.
+    fn flush(&mut self) {
+        if std::mem::take(&mut self.pending) {
+            self.notifier.notify().unwrap();
+        }
+    }
+}
+
+/// The simulated meeting's payloads, in session-time order.
+fn meeting(seconds: f64, seed: u64) -> Vec<Outgoing> {
+    let mut out = Vec::new();
+    gazecal_simulator::simulate(Scenario::Meeting4, seed, Some(seconds), &mut |record: Record| {
+        if let Some(payload) = to_payload(&record)? {
+            if payload.validate().is_ok() {
+                out.push(payload);
+            }
+        }
+        Ok(())
+    })
+    .unwrap_or_else(|e: anyhow::Error| panic!("simulating the meeting: {e:#}"));
+    out
+}
+
+#[test]
+fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handover() {
+    const SECONDS: f64 = 90.0;
+    /// Session seconds before counting starts: every user has joined and
+    /// the first refits have been handed over.
+    const WARM_UP_S: f64 = 30.0;
+    let prefix = common::unique_prefix("alloc");
+    let names = ServiceNames::new(&prefix).unwrap();
+    let mut config = ServiceConfig {
+        prefix: prefix.clone(),
+        wake: WakePolicy::Blocking,
+        // Refits must run while the test keeps both cores busy (at the
+        // default `idle` they would only run on a core nobody else wants).
+        background_priority: BackgroundPriority::Normal,
+        ..ServiceConfig::default()
+    };
+    config.store.enabled = false;
+    // Nobody leaves by idling while the test waits on its own side.
+    config.idle_timeout_s = 3600.0;
+    // Subscribed before the service starts, so that its corrected-gaze
+    // publisher is connected to this consumer from its first sample.
+    let mut consumer = CorrectedStream::open(&prefix, Wake::Blocking).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let service = {
+        let stop = Arc::clone(&stop);
+        std::thread::Builder::new()
+            .name("service-ipc".into())
+            .spawn(move || {
+                COUNTED.set(true);
+                gazecal_service::run(config, stop)
+            })
+            .unwrap()
+    };
+
+    let payloads = meeting(SECONDS, 11);
+    let node = transport::node(&format!("alloc-test-{}", std::process::id())).unwrap();
+    let mut gaze = Input::open(&node, names.gaze(), &qos::GAZE);
+    let mut targets = Input::open(&node, names.targets(), &qos::TARGETS);
+    let mut speech = Input::open(&node, names.speech(), &qos::SPEECH);
+    let mut actions = Input::open(&node, names.actions(), &qos::ACTIONS);
+    let mut clock = Input::open(&node, names.clock(), &qos::CLOCK);
+    let mut sequence = 0u64;
+    let mut frames_counted = 0u64;
+    // Every user's parameter generation when the window opened.
+    let mut counted_from: Option<HashMap<String, u64>> = None;
+    let mut generation: HashMap<String, u64> = HashMap::new();
+    let mut i = 0;
+    while i < payloads.len() {
+        // One instant: every payload at the time of the next one, then the
+        // watermarks saying every stream is complete up to it.
+        let t = payloads[i].t();
+        let mut frames = 0;
+        while i < payloads.len() && payloads[i].t() == t {
+            match payloads[i] {
+                Outgoing::Gaze(frame) => {
+                    sequence += 1;
+                    gaze.send(gazecal_ipc_types::GazeFrame {
+                        sequence,
+                        source_timestamp_ns: gazecal_ipc_types::monotonic_ns(),
+                        ..frame
+                    });
+                    frames += 1;
+                }
+                Outgoing::Target(p) => targets.send(p),
+                Outgoing::Speech(p) => speech.send(p),
+                Outgoing::Action(p) => actions.send(p),
+            }
+            i += 1;
+        }
+        for stream in [
+            StreamCode::Gaze,
+            StreamCode::Targets,
+            StreamCode::Speech,
+            StreamCode::Actions,
+        ] {
+            clock.send(Watermark {
+                t,
+                source_timestamp_ns: gazecal_ipc_types::monotonic_ns(),
+                stream: stream.code(),
+                reserved: 0,
+            });
+        }
+        if counted_from.is_none() && t >= WARM_UP_S {
+            counted_from = Some(generation.clone());
+            WINDOW.store(true, Ordering::Relaxed);
+        }
+        // Context before frames, as the publishers' processes would.
+        targets.flush();
+        speech.flush();
+        actions.flush();
+        clock.flush();
+        gaze.flush();
+        // Every frame of the instant is served before the next is sent.
+        let mut served = 0;
+        while served < frames {
+            let sample = consumer
+                .next(Duration::from_secs(5))
+                .unwrap()
+                .unwrap_or_else(|| panic!("no corrected sample within 5 s at t = {t}"));
+            served += 1;
+            generation.insert(sample.user.as_str().unwrap().to_owned(), sample.params_generation);
+            if counted_from.is_some() {
+                frames_counted += 1;
+            }
+        }
+    }
+    WINDOW.store(false, Ordering::Relaxed);
+    let allocations = ALLOCATIONS.load(Ordering::Relaxed);
+    stop.store(true, Ordering::Relaxed);
+    service.join().unwrap().unwrap();
+    let generation_before = counted_from.expect("the session is longer than the warm-up");
+
+    // The window covered real work: frames served and refits handed over.
+    assert!(
+        frames_counted > 4_000,
+        "only {frames_counted} frames in the window"
+    );
+    let refitted = generation
+        .iter()
+        .filter(|(user, g)| **g > generation_before.get(*user).copied().unwrap_or(0))
+        .count();
+    assert!(
+        refitted >= 2,
+        "parameters of only {refitted} users changed in the window: {generation_before:?} → {generation:?}"
+    );
+    let samples = std::mem::take(&mut *SAMPLES.lock().unwrap());
+    println!(
+        "{frames_counted} frames served in the window: {allocations} allocations on the IPC \
+         thread, {} sampled",
+        samples.len()
+    );
+    // Enough samples to catch one allocation of ours per frame, per instant
+    // or per refit (if iceoryx2 ever stops allocating, there is nothing to
+    // sample, and nothing of ours either).
+    let expected = allocations / SAMPLE_ONE_IN;
+    assert!(
+        samples.len() as u64 >= (expected / 2).min(MAX_SAMPLES as u64 / 2),
+        "{} samples of {allocations} allocations",
+        samples.len()
+    );
+    for backtrace in &samples {
+        let resolved = backtrace.to_string();
+        assert!(
+            inside_iceoryx2(&resolved),
+            "the IPC thread allocated outside iceoryx2 while serving:\n{resolved}"
+        );
+    }
+}
