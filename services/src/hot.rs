@@ -8,7 +8,9 @@
 //! ([`crate::guard`]: times, duplicates, rate limit); a refused one is
 //! counted under its reason and dropped, never forwarded. Per frame it does
 //! a hash lookup in a table sized at start, a 2×2 affine correction, a
-//! VFOA over at most 64 targets and one zero-copy publish: no allocation, no
+//! VFOA over at most 64 targets and one zero-copy publish: no allocation of
+//! its own (iceoryx2 0.10 boxes a small state per loaned sample and per
+//! wait-set wake-up; `tests/hot_path_allocations.rs` tells the two apart), no
 //! lock, and never a wait for a refit (refits run on the calibration thread,
 //! whose results arrive through the other ring). It reads at most
 //! `input.drain_per_round` samples from a port before turning to the next,

@@ -15,9 +15,14 @@
 //! an iceoryx2 call — one of ours per frame would be about half of all
 //! allocations and could not escape a few hundred samples.
 //!
-//! The counting allocator counts only on the thread that runs
-//! `gazecal_service::run` (a thread-local flag), so the calibration thread,
-//! which allocates when a user's sample set grows, is not counted.
+//! The same holds, and is checked the same way, for the consumer library on
+//! both serving paths: `LocalCorrector` correcting raw frames with
+//! parameters that change as it reads, and `CorrectedStream`.
+//!
+//! The counting allocator counts only on threads that set a thread-local
+//! flag: the thread that runs `gazecal_service::run` (so the calibration
+//! thread, which allocates when a user's sample set grows, is not counted),
+//! and the consumer's calls in the second test.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::backtrace::Backtrace;
@@ -27,10 +32,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use gazecal_clients::consumer::{CorrectedStream, Wake};
+use gazecal_clients::consumer::{correct, CorrectedStream, LocalCorrector, Wake};
 use gazecal_clients::convert::{to_payload, Outgoing};
 use gazecal_clients::transport::{self, IpcNode};
-use gazecal_ipc_types::{qos, ServiceNames, StreamCode, Watermark};
+use gazecal_ipc_types::{qos, GazeFrame, Id, ModelCode, ModelParams, ServiceNames, StreamCode, Watermark};
 use gazecal_recording::Record;
 use gazecal_service::{BackgroundPriority, ServiceConfig, WakePolicy};
 use gazecal_simulator::Scenario;
@@ -83,6 +88,50 @@ fn note() {
         }
     }
     COUNTED.set(true);
+}
+
+/// The tests of this file share the counters: one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Opens the measured window with fresh counters.
+fn open_window() {
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    if let Ok(mut samples) = SAMPLES.lock() {
+        samples.clear();
+    }
+    WINDOW.store(true, Ordering::Relaxed);
+}
+
+/// Closes the window: the allocations counted in it and the sampled backtraces.
+fn close_window() -> (u64, Vec<Backtrace>) {
+    WINDOW.store(false, Ordering::Relaxed);
+    let samples = std::mem::take(&mut *SAMPLES.lock().unwrap());
+    (ALLOCATIONS.load(Ordering::Relaxed), samples)
+}
+
+/// Fails unless enough allocations were sampled to catch one of ours per
+/// sample served (when there were any) and every sampled one was made
+/// inside an iceoryx2 call.
+fn assert_only_iceoryx2_allocates(what: &str, served: u64, allocations: u64, samples: &[Backtrace]) {
+    println!(
+        "{what}: {served} samples served in the window, {allocations} allocations, {} sampled",
+        samples.len()
+    );
+    // If iceoryx2 ever stops allocating, there is nothing to sample, and
+    // nothing of ours either.
+    let expected = allocations / SAMPLE_ONE_IN;
+    assert!(
+        samples.len() as u64 >= (expected / 2).min(MAX_SAMPLES as u64 / 2),
+        "{what}: {} samples of {allocations} allocations",
+        samples.len()
+    );
+    for backtrace in samples {
+        let resolved = backtrace.to_string();
+        assert!(
+            inside_iceoryx2(&resolved),
+            "{what}: allocated outside iceoryx2 while serving:\n{resolved}"
+        );
+    }
 }
 
 /// Whether a resolved backtrace shows an allocation made inside an
@@ -196,6 +245,7 @@ fn meeting(seconds: f64, seed: u64) -> Vec<Outgoing> {
 
 #[test]
 fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handover() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     const SECONDS: f64 = 90.0;
     /// Session seconds before counting starts: every user has joined and
     /// the first refits have been handed over.
@@ -250,7 +300,7 @@ fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handov
             match payloads[i] {
                 Outgoing::Gaze(frame) => {
                     sequence += 1;
-                    gaze.send(gazecal_ipc_types::GazeFrame {
+                    gaze.send(GazeFrame {
                         sequence,
                         source_timestamp_ns: gazecal_ipc_types::monotonic_ns(),
                         ..frame
@@ -278,7 +328,7 @@ fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handov
         }
         if counted_from.is_none() && t >= WARM_UP_S {
             counted_from = Some(generation.clone());
-            WINDOW.store(true, Ordering::Relaxed);
+            open_window();
         }
         // Context before frames, as the publishers' processes would.
         targets.flush();
@@ -300,8 +350,7 @@ fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handov
             }
         }
     }
-    WINDOW.store(false, Ordering::Relaxed);
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed);
+    let (allocations, samples) = close_window();
     stop.store(true, Ordering::Relaxed);
     service.join().unwrap().unwrap();
     let generation_before = counted_from.expect("the session is longer than the warm-up");
@@ -319,26 +368,90 @@ fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handov
         refitted >= 2,
         "parameters of only {refitted} users changed in the window: {generation_before:?} → {generation:?}"
     );
-    let samples = std::mem::take(&mut *SAMPLES.lock().unwrap());
-    println!(
-        "{frames_counted} frames served in the window: {allocations} allocations on the IPC \
-         thread, {} sampled",
-        samples.len()
-    );
-    // Enough samples to catch one allocation of ours per frame, per instant
-    // or per refit (if iceoryx2 ever stops allocating, there is nothing to
-    // sample, and nothing of ours either).
-    let expected = allocations / SAMPLE_ONE_IN;
-    assert!(
-        samples.len() as u64 >= (expected / 2).min(MAX_SAMPLES as u64 / 2),
-        "{} samples of {allocations} allocations",
-        samples.len()
-    );
-    for backtrace in &samples {
-        let resolved = backtrace.to_string();
-        assert!(
-            inside_iceoryx2(&resolved),
-            "the IPC thread allocated outside iceoryx2 while serving:\n{resolved}"
+    assert_only_iceoryx2_allocates("the service's IPC thread", frames_counted, allocations, &samples);
+}
+
+/// Both serving paths on the consumer's side: a [`LocalCorrector`] (path 2)
+/// correcting raw frames with parameters that change every few frames, and
+/// a [`CorrectedStream`] (path 1) reading corrected samples. Only the
+/// consumer's calls are counted (the test publishes on the same thread,
+/// uncounted), after every user's first parameters arrived.
+#[test]
+fn the_consumer_library_allocates_nothing_per_sample_on_either_path() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    const FRAMES: u64 = 20_000;
+    const WARM_UP: u64 = 400;
+    /// A user's parameters change every this many of their frames.
+    const REFIT_EVERY: u64 = 8;
+    let prefix = common::unique_prefix("alloc-consumer");
+    let names = ServiceNames::new(&prefix).unwrap();
+    let users: Vec<Id> = (1..=4).map(|k| Id::new(&format!("p{k}")).unwrap()).collect();
+    let mut local = LocalCorrector::open(&prefix, Wake::Blocking).unwrap();
+    let mut stream = CorrectedStream::open(&prefix, Wake::Blocking).unwrap();
+    let node = transport::node(&format!("alloc-consumer-{}", std::process::id())).unwrap();
+    let mut gaze = Input::open(&node, names.gaze(), &qos::GAZE);
+    let mut params = Input::open(&node, names.params(), &qos::PARAMS);
+    let mut corrected = Input::open(&node, names.corrected(), &qos::CORRECTED);
+
+    let mut latest: HashMap<Id, ModelParams> = HashMap::new();
+    let mut served = 0u64;
+    let mut updates_seen = 0u64;
+    for k in 0..FRAMES {
+        let user = users[(k % 4) as usize];
+        let own = k / 4;
+        if own % REFIT_EVERY == 0 {
+            let generation = own / REFIT_EVERY + 1;
+            let mut p = ModelParams::identity(user);
+            p.model = ModelCode::LinGaze.code();
+            p.sample_count = 100;
+            p.generation = generation;
+            p.params[4] = 0.01 * (generation % 7) as f64;
+            p.params[9] = -0.005 * (generation % 5) as f64;
+            params.send(p);
+            params.flush();
+            latest.insert(user, p);
+        }
+        let frame = GazeFrame {
+            sequence: k + 1,
+            source_timestamp_ns: gazecal_ipc_types::monotonic_ns(),
+            ..common::still_frame(user, k as f64 / 120.0, k + 1)
+        };
+        gaze.send(frame);
+        gaze.flush();
+        let expected = latest[&user];
+        corrected.send(correct(&frame, Some(&expected), 0));
+        corrected.flush();
+        if k == WARM_UP {
+            open_window();
+        }
+        COUNTED.set(true);
+        let from_local = local.next(Duration::from_secs(5));
+        let from_stream = stream.next(Duration::from_secs(5));
+        COUNTED.set(false);
+        let from_local = from_local
+            .unwrap()
+            .expect("a corrected frame within 5 s (path 2)");
+        let from_stream = from_stream
+            .unwrap()
+            .expect("a corrected sample within 5 s (path 1)");
+        // Path 2 used the parameters sent just before the frame.
+        assert_eq!(from_local.sequence, k + 1);
+        assert_eq!(from_local.params_generation, expected.generation, "frame {k}");
+        assert_eq!(
+            from_local.corrected,
+            expected.apply(frame.gaze, frame.head),
+            "frame {k}"
         );
+        assert_eq!(from_stream.sequence, k + 1);
+        if k >= WARM_UP {
+            served += 2;
+            updates_seen += u64::from(own % REFIT_EVERY == 0);
+        }
     }
+    let (allocations, samples) = close_window();
+    assert!(
+        updates_seen > 1_000,
+        "only {updates_seen} parameter updates in the window"
+    );
+    assert_only_iceoryx2_allocates("the consumer library", served, allocations, &samples);
 }

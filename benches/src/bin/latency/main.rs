@@ -53,6 +53,8 @@ struct Options {
     paths: Option<Vec<String>>,
     /// Only rows with these wake policies (`--wakes a,b`).
     wakes: Option<Vec<String>>,
+    /// `--service-config FILE`: the service's configuration instead of the default.
+    service_config: Option<std::path::PathBuf>,
     background_priority: gazecal_service::BackgroundPriority,
 }
 
@@ -75,6 +77,7 @@ fn main() -> Result<()> {
         paced_users: None,
         paths: None,
         wakes: None,
+        service_config: None,
         background_priority: gazecal_service::BackgroundPriority::default(),
     };
     let mut it = args.iter();
@@ -86,6 +89,13 @@ fn main() -> Result<()> {
             "--frames" => options.frames = Some(it.next().context("value")?.parse()?),
             "--paced-users" => options.paced_users = Some(it.next().context("value")?.parse()?),
             "--paths" => options.paths = Some(name_list(it.next().context("--paths needs names")?)),
+            "--service-config" => {
+                let path = std::path::PathBuf::from(it.next().context("--service-config needs a file")?);
+                // Refused here, not in every row's service process.
+                gazecal_service::ServiceConfig::load(&path)
+                    .with_context(|| format!("--service-config {}", path.display()))?;
+                options.service_config = Some(std::fs::canonicalize(&path)?);
+            }
             "--wakes" => options.wakes = Some(name_list(it.next().context("--wakes needs names")?)),
             "--background-priority" => {
                 let value = it
@@ -99,12 +109,15 @@ fn main() -> Result<()> {
             "-h" | "--help" => {
                 println!(
                     "latency [--quick] [--json] [--paced-seconds S] [--frames N] [--paced-users N] \
-                     [--paths P,..] [--wakes W,..] [--background-priority idle|low|normal]\n\
+                     [--paths P,..] [--wakes W,..] [--service-config FILE] \
+                     [--background-priority idle|low|normal]\n\
                      Full mode: 100 000 flat-out frames and 60 s paced runs per row; \
                      --quick: a subset, short runs (< 1 min). --paced-users N: only the paced \
                      rows, all with N users. --paths corrected,raw_relay_2hop_ctx,...: only rows \
                      of these paths (a row's floor runs only if listed). --wakes \
-                     blocking,spinning,hybrid: only rows with these wake-ups. \
+                     blocking,spinning,hybrid: only rows with these wake-ups. --service-config \
+                     FILE: the service's configuration (TOML, as `gazecal serve --config`; the row \
+                     sets prefix, wake and background priority, the store is off). \
                      --background-priority: the service's calibration \
                      thread scheduling (default: the service's default, idle)."
                 );
@@ -249,6 +262,8 @@ struct Document {
     machine: Machine,
     mode: &'static str,
     background_priority: gazecal_service::BackgroundPriority,
+    /// The `--service-config` file, if one replaced the default configuration.
+    service_config: Option<std::path::PathBuf>,
     rows: Vec<Row>,
     service_cpu_percent_64_users_blocking: Option<f64>,
 }
@@ -345,6 +360,7 @@ fn drive(options: &Options) -> Result<()> {
             sock_dir: std::env::temp_dir().join(format!("gazecal-latency-{}-{i}", std::process::id())),
             seed: 7 + i as u64,
             background_priority: options.background_priority,
+            service_config: options.service_config.clone(),
         };
         if !options.json {
             eprint!(
@@ -411,6 +427,7 @@ fn drive(options: &Options) -> Result<()> {
         },
         mode: if options.quick { "quick" } else { "full" },
         background_priority: options.background_priority,
+        service_config: options.service_config.clone(),
         rows,
         service_cpu_percent_64_users_blocking: cpu,
     };

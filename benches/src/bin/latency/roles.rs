@@ -110,11 +110,17 @@ fn service(spec: &Spec) -> Result<()> {
             spin_us: HYBRID_SPIN_US,
         },
     };
+    let base = match &spec.service_config {
+        Some(path) => {
+            ServiceConfig::load(path).with_context(|| format!("--service-config {}", path.display()))?
+        }
+        None => ServiceConfig::default(),
+    };
     let mut config = ServiceConfig {
         prefix: spec.prefix.clone(),
         wake,
         background_priority: spec.background_priority,
-        ..ServiceConfig::default()
+        ..base
     };
     config.store.enabled = false;
     gazecal_service::run(config, stop)

@@ -156,6 +156,10 @@ pub struct Spec {
     pub seed: u64,
     /// Scheduling class of the service's calibration thread.
     pub background_priority: gazecal_service::BackgroundPriority,
+    /// The service's configuration file (`--service-config`); the row still sets the prefix,
+    /// the wake policy and the background priority, and the store is off.
+    #[serde(default)]
+    pub service_config: Option<PathBuf>,
 }
 
 impl Spec {
