@@ -12,7 +12,9 @@
 //! - [`Wake::Spinning`] busy-polls `receive()` (with `spin_loop` and `yield_now`): ~1 µs
 //!   one-way, but it keeps a core busy. Three spinning processes on two cores starve one
 //!   another; at most one process (this consumer) should spin, and only when its core is
-//!   otherwise free.
+//!   otherwise free. Next to a service that also spins, the yield hands a core to the service's
+//!   idle-class calibration thread for a scheduler slice now and then (path 1 p99.9 ≈ 2.6 ms on
+//!   2 vCPUs; without the yield the tail goes but calibration gets no core: `benches/README.md`).
 //! - [`Wake::Hybrid`] spins for a bounded time, then blocks: samples that follow each other
 //!   closely (a 30 Hz stream of several users, a burst) get the spin latency, and an idle stream
 //!   costs at most `spin` of CPU per sample. A bound of 50–200 µs catches back-to-back samples
