@@ -4,7 +4,7 @@
 //! and wake policy, measured in the same run. See `benches/README.md` ("latency").
 //!
 //! ```text
-//! cargo run --release --bin latency -- [--quick] [--json] [--paced-seconds S] [--frames N]
+//! cargo run --release --bin latency -- [--quick] [--json] [--paths P,..] [--wakes W,..] …  (--help lists all)
 //! ```
 //!
 //! Every row runs its processes (estimator, service or relay, consumer) as children of this
@@ -19,7 +19,10 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+use clap::builder::PossibleValuesParser;
+use clap::Parser;
 use serde::Serialize;
+use std::path::PathBuf;
 
 use roles::{ConsumerReport, EstimatorReport};
 use spec::{PathKind, Spec, WakeKind};
@@ -54,97 +57,99 @@ struct Options {
     /// Only rows with these wake policies (`--wakes a,b`).
     wakes: Option<Vec<String>>,
     /// `--service-config FILE`: the service's configuration instead of the default.
-    service_config: Option<std::path::PathBuf>,
+    service_config: Option<PathBuf>,
     background_priority: gazecal_service::BackgroundPriority,
 }
 
+/// End-to-end latency of gazecal's two serving paths — the service's corrected stream (path 1)
+/// and correction inside the consumer (path 2) — from the estimator's publish to the consumer's
+/// receipt, with refits running, against raw iceoryx2 relays and Unix-socket relays with the
+/// same hops and wake policy, measured in the same run.
+///
+/// Every row starts its own processes (estimator, service or relay, consumer: this binary
+/// re-executed), one row at a time, and prints p50/p99/p99.9/max in µs with its floor's p50/p99.
+/// What each row measures, and the figures: benches/README.md ("latency").
+#[derive(Debug, Parser)]
+#[command(name = "latency")]
+struct Cli {
+    /// A subset of the rows with short runs: every path with every wake policy flat out (the
+    /// gaze-only and socket floors with blocking wake-ups only) and 64 users paced with blocking
+    /// wake-ups; under a minute.
+    #[arg(long)]
+    quick: bool,
+    /// Print one JSON document on stdout instead of the table (no progress on stderr).
+    #[arg(long)]
+    json: bool,
+    /// Measured seconds per paced row [default: 60, with --quick 3].
+    #[arg(long, value_name = "S")]
+    paced_seconds: Option<f64>,
+    /// Measured frames per flat-out row [default: 100000, with --quick 20000].
+    #[arg(long, value_name = "N")]
+    frames: Option<u64>,
+    /// Only the paced rows, all with N users.
+    #[arg(long, value_name = "N")]
+    paced_users: Option<usize>,
+    /// Only the rows of these paths (comma-separated); a row's floor columns stay empty unless its
+    /// floor is listed too.
+    #[arg(long, value_name = "PATH", value_delimiter = ',', value_parser = PossibleValuesParser::new(ALL_PATHS.map(PathKind::name)))]
+    paths: Option<Vec<String>>,
+    /// Only the rows with these wake policies (comma-separated).
+    #[arg(long, value_name = "WAKE", value_delimiter = ',', value_parser = PossibleValuesParser::new(WAKES.map(WakeKind::name)))]
+    wakes: Option<Vec<String>>,
+    /// The service's configuration (TOML, as for `gazecal serve --config`) instead of the
+    /// default; each row still sets the prefix, the wake policy and the background priority, and
+    /// the store is off.
+    #[arg(long, value_name = "FILE")]
+    service_config: Option<PathBuf>,
+    /// Scheduling of the service's calibration and store threads: idle (SCHED_IDLE, the
+    /// service's default), low (nice 19) or normal.
+    #[arg(long, value_name = "CLASS", default_value = "idle", value_parser = PossibleValuesParser::new(["idle", "low", "normal"]))]
+    background_priority: String,
+    /// A child process's role (internal: the driver starts its children with it).
+    #[arg(long, hide = true, requires = "spec")]
+    role: Option<String>,
+    /// A child process's row, as JSON (internal).
+    #[arg(long, hide = true)]
+    spec: Option<String>,
+}
+
 fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if let Some(i) = args.iter().position(|a| a == "--role") {
-        let role = args.get(i + 1).context("--role needs a value")?;
-        let j = args
-            .iter()
-            .position(|a| a == "--spec")
-            .context("--spec missing")?;
-        let spec: Spec = serde_json::from_str(args.get(j + 1).context("--spec needs a value")?)?;
+    let cli = Cli::parse();
+    if let Some(role) = &cli.role {
+        let spec: Spec = serde_json::from_str(cli.spec.as_deref().context("--spec missing")?)
+            .context("--spec: not a row specification")?;
         return roles::run(role, &spec);
     }
-    let mut options = Options {
-        quick: false,
-        json: false,
-        paced_seconds: None,
-        frames: None,
-        paced_users: None,
-        paths: None,
-        wakes: None,
-        service_config: None,
-        background_priority: gazecal_service::BackgroundPriority::default(),
-    };
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--quick" => options.quick = true,
-            "--json" => options.json = true,
-            "--paced-seconds" => options.paced_seconds = Some(it.next().context("value")?.parse()?),
-            "--frames" => options.frames = Some(it.next().context("value")?.parse()?),
-            "--paced-users" => options.paced_users = Some(it.next().context("value")?.parse()?),
-            "--paths" => options.paths = Some(name_list(it.next().context("--paths needs names")?)),
-            "--service-config" => {
-                let path = std::path::PathBuf::from(it.next().context("--service-config needs a file")?);
-                // Refused here, not in every row's service process.
-                gazecal_service::ServiceConfig::load(&path)
-                    .with_context(|| format!("--service-config {}", path.display()))?;
-                options.service_config = Some(std::fs::canonicalize(&path)?);
-            }
-            "--wakes" => options.wakes = Some(name_list(it.next().context("--wakes needs names")?)),
-            "--background-priority" => {
-                let value = it
-                    .next()
-                    .context("--background-priority needs idle, low or normal")?;
-                options.background_priority =
-                    serde_json::from_value(serde_json::Value::String(value.clone())).with_context(|| {
-                        format!("--background-priority {value:?}: expected idle, low or normal")
-                    })?;
-            }
-            "-h" | "--help" => {
-                println!(
-                    "latency [--quick] [--json] [--paced-seconds S] [--frames N] [--paced-users N] \
-                     [--paths P,..] [--wakes W,..] [--service-config FILE] \
-                     [--background-priority idle|low|normal]\n\
-                     Full mode: 100 000 flat-out frames and 60 s paced runs per row; \
-                     --quick: a subset, short runs (< 1 min). --paced-users N: only the paced \
-                     rows, all with N users. --paths corrected,raw_relay_2hop_ctx,...: only rows \
-                     of these paths (a row's floor runs only if listed). --wakes \
-                     blocking,spinning,hybrid: only rows with these wake-ups. --service-config \
-                     FILE: the service's configuration (TOML, as `gazecal serve --config`; the row \
-                     sets prefix, wake and background priority, the store is off). \
-                     --background-priority: the service's calibration \
-                     thread scheduling (default: the service's default, idle)."
-                );
-                return Ok(());
-            }
-            other => bail!("unknown argument {other:?} (try --help)"),
+    let service_config = match &cli.service_config {
+        Some(path) => {
+            // Refused here, not in every row's service process.
+            gazecal_service::ServiceConfig::load(path)
+                .with_context(|| format!("--service-config {}", path.display()))?;
+            // The children may run in another directory.
+            Some(
+                std::fs::canonicalize(path)
+                    .with_context(|| format!("--service-config {}", path.display()))?,
+            )
         }
-    }
-    drive(&options)
+        None => None,
+    };
+    let background_priority =
+        serde_json::from_value(serde_json::Value::String(cli.background_priority.clone()))
+            .with_context(|| format!("--background-priority {:?}", cli.background_priority))?;
+    drive(&Options {
+        quick: cli.quick,
+        json: cli.json,
+        paced_seconds: cli.paced_seconds,
+        frames: cli.frames,
+        paced_users: cli.paced_users,
+        paths: cli.paths,
+        wakes: cli.wakes,
+        service_config,
+        background_priority,
+    })
 }
 
 // ---------------------------------------------------------------- plan
-
-/// `a,b,c` → its non-empty names.
-fn name_list(value: &str) -> Vec<String> {
-    value
-        .split(',')
-        .map(str::trim)
-        .filter(|n| !n.is_empty())
-        .map(String::from)
-        .collect()
-}
-
-/// Names for an error message.
-fn names<const N: usize>(all: [&str; N]) -> String {
-    all.join(", ")
-}
 
 struct Planned {
     path: PathKind,
@@ -263,7 +268,7 @@ struct Document {
     mode: &'static str,
     background_priority: gazecal_service::BackgroundPriority,
     /// The `--service-config` file, if one replaced the default configuration.
-    service_config: Option<std::path::PathBuf>,
+    service_config: Option<PathBuf>,
     rows: Vec<Row>,
     service_cpu_percent_64_users_blocking: Option<f64>,
 }
@@ -312,25 +317,9 @@ fn drive(options: &Options) -> Result<()> {
         planned.dedup_by(|a, b| a.path == b.path && a.wake == b.wake);
     }
     if let Some(paths) = &options.paths {
-        for name in paths {
-            if !ALL_PATHS.iter().any(|p| p.name() == name) {
-                bail!(
-                    "--paths: unknown path {name:?} (one of {})",
-                    names(ALL_PATHS.map(PathKind::name))
-                );
-            }
-        }
         planned.retain(|p| paths.iter().any(|n| n == p.path.name()));
     }
     if let Some(wakes) = &options.wakes {
-        for name in wakes {
-            if !WAKES.iter().any(|w| w.name() == name) {
-                bail!(
-                    "--wakes: unknown wake policy {name:?} (one of {})",
-                    names(WAKES.map(WakeKind::name))
-                );
-            }
-        }
         planned.retain(|p| wakes.iter().any(|n| n == p.wake.name()));
     }
     if planned.is_empty() {
