@@ -28,6 +28,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+use clap::Parser;
 use gazecal_clients::clock::monotonic_ns;
 use gazecal_clients::control::ControlClient;
 use gazecal_clients::transport::{self, IpcNode};
@@ -72,61 +73,58 @@ pub struct Options {
     pub log: Option<std::path::PathBuf>,
 }
 
-const HELP: &str =
-    "soak [--minutes N | --quick] [--json] [--users N] [--present N] [--idle-timeout S] [--seed N]
-  --minutes N      run length in minutes (default 10)
-  --quick          60 s with 200 distinct users
-  --json           one JSON document on stdout (table and summary on stderr)
-  --users N        distinct user ids over the run (default 1000; 200 with --quick)
-  --present N      users present at once (default 40; the service's capacity is 64)
-  --idle-timeout S the service's idle_timeout_s (default 2)
-  --seed N         seed of the population and the gaze noise (default 1)
-  --nmax N         the service's online.nmax (default: the service's, 1000); a small one
-                   fills every calibration set in one visit
-  --log FILE       keep a copy of the service's log (info level; SOAK_SERVICE_LOG sets the filter)
-Needs target/release/gazecal-service: `cargo build --release -p gazecal-service`.";
+/// A long run of the real calibration service (store on) with users joining, leaving and
+/// coming back, sampling its resident memory every second; it checks that memory stays bounded,
+/// every user is calibrated, every return resumes its stored calibration from its first frame,
+/// nothing is refused and nothing is served after everyone left, and exits non-zero when a check
+/// fails. Needs target/release/gazecal-service (`cargo build --release -p gazecal-service`).
+/// Figures: benches/README.md ("Soak").
+#[derive(Debug, Parser)]
+#[command(name = "soak")]
+struct Cli {
+    /// Run length in minutes [default: 10, with --quick 1].
+    #[arg(long, value_name = "N")]
+    minutes: Option<f64>,
+    /// One minute with 200 distinct users.
+    #[arg(long)]
+    quick: bool,
+    /// One JSON document on stdout (the table and summary go to stderr).
+    #[arg(long)]
+    json: bool,
+    /// Distinct user ids over the run [default: 1000, with --quick 200].
+    #[arg(long, value_name = "N")]
+    users: Option<usize>,
+    /// Users present at once (the service's capacity is 64).
+    #[arg(long, value_name = "N", default_value_t = 40)]
+    present: usize,
+    /// The service's idle_timeout_s: seconds without a frame before a user is expired.
+    #[arg(long = "idle-timeout", value_name = "S", default_value_t = 2.0)]
+    idle_timeout_s: f64,
+    /// Seed of the population, the profiles and the gaze noise.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    seed: u64,
+    /// The service's online.nmax [default: the service's, 1000]; a small one fills every
+    /// calibration set in one visit.
+    #[arg(long, value_name = "N")]
+    nmax: Option<usize>,
+    /// Keep a copy of the service's log here (info level; SOAK_SERVICE_LOG sets the filter).
+    #[arg(long, value_name = "FILE")]
+    log: Option<std::path::PathBuf>,
+}
 
 fn parse_options() -> Result<Options> {
-    let mut o = Options {
-        minutes: 10.0,
-        quick: false,
-        json: false,
-        users: 1000,
-        present: 40,
-        idle_timeout_s: 2.0,
-        seed: 1,
-        log: None,
-        nmax: None,
+    let cli = Cli::parse();
+    let o = Options {
+        minutes: cli.minutes.unwrap_or(if cli.quick { 1.0 } else { 10.0 }),
+        quick: cli.quick,
+        json: cli.json,
+        users: cli.users.unwrap_or(if cli.quick { 200 } else { 1000 }),
+        present: cli.present,
+        idle_timeout_s: cli.idle_timeout_s,
+        seed: cli.seed,
+        log: cli.log,
+        nmax: cli.nmax,
     };
-    let mut users = None;
-    let mut minutes = None;
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let mut it = args.iter();
-    let value = |it: &mut std::slice::Iter<String>, name: &str| -> Result<String> {
-        it.next()
-            .cloned()
-            .with_context(|| format!("{name} needs a value (try --help)"))
-    };
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--quick" => o.quick = true,
-            "--json" => o.json = true,
-            "--minutes" => minutes = Some(value(&mut it, a)?.parse::<f64>().context("--minutes")?),
-            "--users" => users = Some(value(&mut it, a)?.parse::<usize>().context("--users")?),
-            "--present" => o.present = value(&mut it, a)?.parse().context("--present")?,
-            "--idle-timeout" => o.idle_timeout_s = value(&mut it, a)?.parse().context("--idle-timeout")?,
-            "--seed" => o.seed = value(&mut it, a)?.parse().context("--seed")?,
-            "--log" => o.log = Some(value(&mut it, a)?.into()),
-            "--nmax" => o.nmax = Some(value(&mut it, a)?.parse().context("--nmax")?),
-            "-h" | "--help" => {
-                println!("{HELP}");
-                std::process::exit(0);
-            }
-            other => bail!("unknown argument {other:?} (try --help)"),
-        }
-    }
-    o.minutes = minutes.unwrap_or(if o.quick { 1.0 } else { 10.0 });
-    o.users = users.unwrap_or(if o.quick { 200 } else { 1000 });
     if !(o.minutes.is_finite() && o.minutes > 0.0 && o.minutes <= 24.0 * 60.0) {
         bail!("--minutes must be in (0, 1440]");
     }
