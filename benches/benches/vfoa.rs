@@ -1,15 +1,13 @@
 //! The VFOA of one frame among 64 targets, as the service's hot path needs it
 //! for every frame: `definition` converts every target to HCS angles and
-//! takes `estimate_vfoa` (what the hot path did before), `screened` is
+//! takes `estimate_vfoa` (`nearest_target_by_definition`, what the hot path did before), `screened` is
 //! `nearest_target` (a cosine screen, exact distances for the best and
 //! near-ties only). Both return the same target; the bench checks it.
 //! 16 four-person meetings 20 m apart, as in the `latency` bench's 64 users.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gazecal_engine::geometry::{angles, target_direction, Angles};
-use gazecal_engine::vfoa::{
-    estimate_vfoa, nearest_target, TargetId, TargetView, Vfoa, DEFAULT_VFOA_THRESHOLD,
-};
+use gazecal_engine::geometry::{angles, target_direction};
+use gazecal_engine::vfoa::{nearest_target, nearest_target_by_definition, DEFAULT_VFOA_THRESHOLD};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use std::hint::black_box;
 
@@ -29,41 +27,30 @@ fn scene() -> (Vec<Point3<f64>>, Point3<f64>, UnitQuaternion<f64>) {
     (positions, eye, rot)
 }
 
-fn by_definition(
-    gaze: Angles,
-    eye: &Point3<f64>,
-    rot: &UnitQuaternion<f64>,
-    positions: &[Point3<f64>],
-    views: &mut Vec<TargetView>,
-) -> Option<usize> {
-    views.clear();
-    for (k, pos) in positions.iter().enumerate().skip(1) {
-        if let Some(direction) = target_direction(eye, rot, pos) {
-            views.push(TargetView {
-                id: TargetId(k as u32),
-                direction,
-            });
-        }
-    }
-    match estimate_vfoa(gaze, views, DEFAULT_VFOA_THRESHOLD) {
-        Vfoa::Target(TargetId(k)) => Some(k as usize),
-        Vfoa::Aversion => None,
-    }
-}
-
 fn vfoa(c: &mut Criterion) {
     let (positions, eye, rot) = scene();
     // Looking near person 3 of the viewer's meeting.
     let gaze = target_direction(&eye, &rot, &positions[3]).unwrap_or(angles(0.0, 0.0)) + angles(0.02, -0.01);
     let mut views = Vec::with_capacity(positions.len());
-    let expected = by_definition(gaze, &eye, &rot, &positions, &mut views);
+    let by_definition = |gaze, positions: &[_], views: &mut Vec<_>| {
+        nearest_target_by_definition(
+            gaze,
+            &eye,
+            &rot,
+            positions,
+            |k| k == 0,
+            DEFAULT_VFOA_THRESHOLD,
+            views,
+        )
+    };
+    let expected = by_definition(gaze, &positions, &mut views);
     let screened = nearest_target(gaze, &eye, &rot, &positions, |k| k == 0, DEFAULT_VFOA_THRESHOLD);
     assert_eq!(expected, Some(3));
     assert_eq!(screened, expected, "the screened VFOA must equal the definition");
 
     let mut group = c.benchmark_group("vfoa/64_targets");
     group.bench_function("definition", |b| {
-        b.iter(|| by_definition(black_box(gaze), &eye, &rot, black_box(&positions), &mut views))
+        b.iter(|| by_definition(black_box(gaze), black_box(&positions), &mut views))
     });
     group.bench_function("screened", |b| {
         b.iter(|| {

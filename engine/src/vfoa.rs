@@ -136,38 +136,43 @@ pub fn nearest_target(
     best
 }
 
+/// [`nearest_target`]'s definition, written out: every target's
+/// [`target_direction`] collected into `views` (a scratch buffer, cleared
+/// first), then [`estimate_vfoa`]. The reference the fast path is tested and
+/// benchmarked against; it converts every target to angles, so it is not for
+/// the hot path.
+pub fn nearest_target_by_definition(
+    gaze: Angles,
+    eye: &Point3<f64>,
+    head_rot: &UnitQuaternion<f64>,
+    positions: &[Point3<f64>],
+    skip: impl Fn(usize) -> bool,
+    threshold: f64,
+    views: &mut Vec<TargetView>,
+) -> Option<usize> {
+    views.clear();
+    for (k, pos) in positions.iter().enumerate() {
+        if skip(k) {
+            continue;
+        }
+        if let Some(direction) = target_direction(eye, head_rot, pos) {
+            views.push(TargetView {
+                id: TargetId(k as u32),
+                direction,
+            });
+        }
+    }
+    match estimate_vfoa(gaze, views, threshold) {
+        Vfoa::Target(TargetId(k)) => Some(k as usize),
+        Vfoa::Aversion => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::geometry::angles;
     use proptest::prelude::*;
-
-    /// [`nearest_target`]'s definition, written out: every target's
-    /// direction, then [`estimate_vfoa`].
-    fn nearest_by_definition(
-        gaze: Angles,
-        eye: &Point3<f64>,
-        rot: &UnitQuaternion<f64>,
-        positions: &[Point3<f64>],
-        skip: usize,
-        threshold: f64,
-    ) -> Option<usize> {
-        let views: Vec<TargetView> = positions
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| *k != skip)
-            .filter_map(|(k, pos)| {
-                target_direction(eye, rot, pos).map(|direction| TargetView {
-                    id: TargetId(k as u32),
-                    direction,
-                })
-            })
-            .collect();
-        match estimate_vfoa(gaze, &views, threshold) {
-            Vfoa::Target(TargetId(k)) => Some(k as usize),
-            Vfoa::Aversion => None,
-        }
-    }
 
     fn point() -> impl Strategy<Value = Point3<f64>> {
         (-4.0..4.0f64, -1.0..2.5f64, -4.0..4.0f64).prop_map(|(x, y, z)| Point3::new(x, y, z))
@@ -211,7 +216,7 @@ mod tests {
                 + angles(offset.0, offset.1);
             let skipped = (skip + 1) % n;
             let fast = nearest_target(gaze, &eye, &rot, &positions, |k| k == skipped, threshold);
-            let slow = nearest_by_definition(gaze, &eye, &rot, &positions, skipped, threshold);
+            let slow = nearest_target_by_definition(gaze, &eye, &rot, &positions, |k| k == skipped, threshold, &mut Vec::new());
             prop_assert_eq!(fast, slow);
         }
     }
@@ -224,38 +229,15 @@ mod tests {
         let left = Point3::new(2.0, 0.0, 2.0);
         let positions = [left, ahead, ahead, left];
         let at_ahead = angles(0.0, 0.0);
-        assert_eq!(
-            nearest_target(
-                at_ahead,
-                &eye,
-                &rot,
-                &positions,
-                |_| false,
-                DEFAULT_VFOA_THRESHOLD
-            ),
-            Some(1)
-        );
-        assert_eq!(
-            nearest_target(
-                at_ahead,
-                &eye,
-                &rot,
-                &positions,
-                |k| k == 1,
-                DEFAULT_VFOA_THRESHOLD
-            ),
-            Some(2)
-        );
+        let nearest = |gaze, skip: &dyn Fn(usize) -> bool, threshold| {
+            nearest_target(gaze, &eye, &rot, &positions, skip, threshold)
+        };
+        assert_eq!(nearest(at_ahead, &|_| false, DEFAULT_VFOA_THRESHOLD), Some(1));
+        assert_eq!(nearest(at_ahead, &|k| k == 1, DEFAULT_VFOA_THRESHOLD), Some(2));
         // 45° to the left is `left`; 20° is farther than 10° from both.
         let between = angles(20f64.to_radians(), 0.0);
-        assert_eq!(
-            nearest_target(between, &eye, &rot, &positions, |_| false, DEFAULT_VFOA_THRESHOLD),
-            None
-        );
-        assert_eq!(
-            nearest_target(between, &eye, &rot, &positions, |_| false, 0.5),
-            Some(1)
-        );
+        assert_eq!(nearest(between, &|_| false, DEFAULT_VFOA_THRESHOLD), None);
+        assert_eq!(nearest(between, &|_| false, 0.5), Some(1));
         assert_eq!(nearest_target(at_ahead, &eye, &rot, &[eye], |_| false, 3.0), None);
     }
 

@@ -36,6 +36,7 @@ use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunError, WaitSetRunResult};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
@@ -507,27 +508,11 @@ pub fn run(
         if block {
             // A signal (the Ctrl-C that stops us) interrupts the wait with an
             // error: that is not a failure, the loop condition decides.
-            // Only the listeners that woke us are drained (each drain is a
-            // syscall); the others stay ready and wake the next wait at once.
-            let mut ready = 0u64;
-            if let Err(e) = waitset.wait_and_process_once_with_timeout(
-                |id| {
-                    for (k, guard) in guards.iter().enumerate() {
-                        if id.has_event_from(guard) {
-                            ready |= 1 << k;
-                        }
-                    }
-                    CallbackProgression::Continue
-                },
-                Duration::from_millis(20),
-            ) {
+            if let Err(e) =
+                wait_and_drain_fired(&waitset, &guards, &ports.listeners, Duration::from_millis(20))
+            {
                 if !stop.load(Ordering::Relaxed) {
                     tracing::debug!("wait interrupted: {e:?}");
-                }
-            }
-            for (k, listener) in ports.listeners.iter().enumerate() {
-                if ready & (1 << k) != 0 {
-                    let _ = listener.try_wait(|_| {});
                 }
             }
         } else {
@@ -625,6 +610,38 @@ fn forward(to_calib: &mut rtrb::Producer<Inbound>, message: Inbound, stats: &mut
     }
 }
 
+/// Waits on `waitset` for at most `timeout`, then drains the wake-up events
+/// of only those `listeners` whose guard (`guards[k]` attaches
+/// `listeners[k]`) fired: a drain is a syscall, and a listener that did not
+/// fire stays ready and wakes the next wait at once. The IPC thread waits
+/// this way, and so does the latency bench's same-traffic relay, so that the
+/// floor waits as the service does.
+pub fn wait_and_drain_fired(
+    waitset: &WaitSet<ipc::Service>,
+    guards: &[WaitSetGuard<'_, '_, ipc::Service>],
+    listeners: &[Listener<ipc::Service>],
+    timeout: Duration,
+) -> Result<WaitSetRunResult, WaitSetRunError> {
+    let mut ready = 0u64;
+    let result = waitset.wait_and_process_once_with_timeout(
+        |id| {
+            for (k, guard) in guards.iter().enumerate() {
+                if id.has_event_from(guard) {
+                    ready |= 1 << k;
+                }
+            }
+            CallbackProgression::Continue
+        },
+        timeout,
+    );
+    for (k, listener) in listeners.iter().enumerate() {
+        if ready & (1 << k) != 0 {
+            let _ = listener.try_wait(|_| {});
+        }
+    }
+    result
+}
+
 /// Publishes a corrected sample; its consumers are notified by [`notify`]
 /// after the batch, or here once [`NOTIFY_BATCH`] samples wait.
 fn publish(
@@ -647,7 +664,7 @@ fn publish(
 /// a notification is a syscall per consumer, and a consumer that is awake
 /// reads every queued sample anyway; frames read in one drain are
 /// published, then notified together (at most this many at a time).
-const NOTIFY_BATCH: u32 = 16;
+pub const NOTIFY_BATCH: u32 = 16;
 
 /// Wakes the consumers of corrected gaze if samples were published since
 /// the last notification.

@@ -45,34 +45,29 @@ impl BackgroundPriority {
     /// Applies this class to the calling thread only (Linux schedules
     /// threads individually; other threads of the process are unchanged).
     pub fn apply_to_current_thread(self) -> Result<(), PriorityError> {
-        let fail = |source| PriorityError {
-            priority: self,
-            thread: std::thread::current().name().unwrap_or("?").to_owned(),
-            source,
-        };
-        match self {
-            BackgroundPriority::Normal => Ok(()),
+        let rc = match self {
+            BackgroundPriority::Normal => return Ok(()),
             BackgroundPriority::Idle => {
                 let param = libc::sched_param { sched_priority: 0 };
                 // SAFETY: `param` is a valid sched_param; pid 0 is the calling thread.
-                let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
-                if rc == 0 {
-                    Ok(())
-                } else {
-                    Err(fail(std::io::Error::last_os_error()))
-                }
+                unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) }
             }
             BackgroundPriority::Low => {
                 // SAFETY: plain syscalls on the calling thread's id.
                 let tid = unsafe { libc::gettid() };
-                let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19) };
-                if rc == 0 {
-                    Ok(())
-                } else {
-                    Err(fail(std::io::Error::last_os_error()))
-                }
+                unsafe { libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19) }
             }
+        };
+        if rc == 0 {
+            return Ok(());
         }
+        // Read before anything else can overwrite errno.
+        let source = std::io::Error::last_os_error();
+        Err(PriorityError {
+            priority: self,
+            thread: std::thread::current().name().unwrap_or("?").to_owned(),
+            source,
+        })
     }
 
     /// Applies the class, logging instead of failing: a thread that keeps

@@ -21,11 +21,11 @@
 
 mod common;
 
-use common::{simulate, unique_prefix, ServiceProcess};
+use common::{simulate, unique_prefix, Input, ServiceProcess};
 use gazecal_clients::consumer::{CorrectedStream, Wake};
 use gazecal_clients::control::ControlClient;
 use gazecal_clients::replay::{spawn_publishers, ReplayOptions};
-use gazecal_clients::transport::{self, IpcNode};
+use gazecal_clients::transport;
 use gazecal_engine::geometry::angular_distance;
 use gazecal_engine::prior::LabelConfig;
 use gazecal_engine::{angles, ModelChoice};
@@ -38,48 +38,11 @@ use gazecal_ipc_types::{
     ServiceNames, SpeechEvent, Status, StreamCode, TargetUpdate, Watermark, REJECT_SLOTS,
 };
 use gazecal_simulator::Scenario;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::*;
 use std::collections::{HashMap, HashSet};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const S: u64 = 1_000_000_000;
-
-/// A publisher with its wake-up notifier on one input stream.
-struct Outlet<T: core::fmt::Debug + ZeroCopySend + 'static> {
-    publisher: Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
-}
-
-impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
-    fn open(node: &IpcNode, name: &str, qos: &qos::PubSub) -> Outlet<T> {
-        let service = transport::pub_sub::<T>(node, name, qos).unwrap();
-        let started = Instant::now();
-        while service.dynamic_config().number_of_subscribers() < 1 {
-            assert!(
-                started.elapsed() < Duration::from_secs(10),
-                "the service did not subscribe to {name}"
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let publisher = service.publisher_builder().create().unwrap();
-        publisher.update_connections().unwrap();
-        let notifier = transport::event(node, name)
-            .unwrap()
-            .notifier_builder()
-            .create()
-            .unwrap();
-        Outlet { publisher, notifier }
-    }
-
-    fn send(&self, payload: T) {
-        self.publisher.send_copy(payload).unwrap();
-        self.notifier.notify().unwrap();
-    }
-}
 
 /// Bad samples sent, per the reason they must be refused for.
 #[derive(Debug, Default)]
@@ -254,11 +217,11 @@ fn bad_frames(fresh: GazeFrame, stale: GazeFrame, now: u64) -> Vec<(GazeFrame, R
 
 /// One wave of bad samples on every stream, built around `fresh` and `stale`.
 struct Hostile {
-    gaze: Outlet<GazeFrame>,
-    targets: Outlet<TargetUpdate>,
-    speech: Outlet<SpeechEvent>,
-    actions: Outlet<ActionEvent>,
-    clock: Outlet<Watermark>,
+    gaze: Input<GazeFrame>,
+    targets: Input<TargetUpdate>,
+    speech: Input<SpeechEvent>,
+    actions: Input<ActionEvent>,
+    clock: Input<Watermark>,
 }
 
 impl Hostile {
@@ -499,11 +462,11 @@ fn every_bad_sample_is_counted_by_reason_and_none_reaches_the_calibration() {
 
     let node = transport::node("hostile-test").unwrap();
     let hostile = Hostile {
-        gaze: Outlet::open(&node, names.gaze(), &qos::GAZE),
-        targets: Outlet::open(&node, names.targets(), &qos::TARGETS),
-        speech: Outlet::open(&node, names.speech(), &qos::SPEECH),
-        actions: Outlet::open(&node, names.actions(), &qos::ACTIONS),
-        clock: Outlet::open(&node, names.clock(), &qos::CLOCK),
+        gaze: Input::open(&node, names.gaze(), &qos::GAZE),
+        targets: Input::open(&node, names.targets(), &qos::TARGETS),
+        speech: Input::open(&node, names.speech(), &qos::SPEECH),
+        actions: Input::open(&node, names.actions(), &qos::ACTIONS),
+        clock: Input::open(&node, names.clock(), &qos::CLOCK),
     };
     // This process also reads the honest gaze frames, to copy and twist them.
     let spy = transport::pub_sub::<GazeFrame>(&node, names.gaze(), &qos::GAZE)
@@ -663,7 +626,7 @@ fn publisher_child() {
     let [rate, start, seconds, on, off] = [rate, start, seconds, on, off].map(|x| x.parse::<f64>().unwrap());
     let names = ServiceNames::new(prefix).unwrap();
     let node = transport::node(&format!("hostile-child-{}", std::process::id())).unwrap();
-    let gaze: Outlet<GazeFrame> = Outlet::open(&node, names.gaze(), &qos::GAZE);
+    let gaze: Input<GazeFrame> = Input::open(&node, names.gaze(), &qos::GAZE);
     let ids: Vec<Id> = users.split(',').map(|u| Id::new(u).unwrap()).collect();
     let session_now = || monotonic_ns().saturating_sub(epoch) as f64 / 1e9;
     let mut sent = 0;

@@ -30,21 +30,19 @@ use std::cell::Cell;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use gazecal_clients::consumer::{correct, CorrectedStream, LocalCorrector, Wake};
 use gazecal_clients::convert::{to_payload, Outgoing};
-use gazecal_clients::transport::{self, IpcNode};
+use gazecal_clients::transport;
 use gazecal_ipc_types::{qos, GazeFrame, Id, ModelCode, ModelParams, ServiceNames, StreamCode, Watermark};
 use gazecal_recording::Record;
 use gazecal_service::{BackgroundPriority, ServiceConfig, WakePolicy};
 use gazecal_simulator::Scenario;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::*;
 
 mod common;
+
+use common::Input;
 
 /// Counts the allocations (and reallocations) made on a thread whose
 /// [`COUNTED`] flag is set while [`WINDOW`] is open, and keeps the
@@ -182,52 +180,6 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static ALLOCATOR: Counting = Counting;
 
-/// A publisher and its notifier on one input stream; sends without
-/// notifying, so that the test decides how many wake-ups there are.
-struct Input<T: core::fmt::Debug + ZeroCopySend + 'static> {
-    publisher: Publisher<ipc::Service, T, ()>,
-    notifier: Notifier<ipc::Service>,
-    pending: bool,
-}
-
-impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Input<T> {
-    fn open(node: &IpcNode, name: &str, qos: &qos::PubSub) -> Input<T> {
-        let service = transport::pub_sub::<T>(node, name, qos).unwrap();
-        let started = Instant::now();
-        while service.dynamic_config().number_of_subscribers() < 1 {
-            assert!(
-                started.elapsed() < Duration::from_secs(10),
-                "the service did not subscribe to {name}"
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        let publisher = service.publisher_builder().create().unwrap();
-        publisher.update_connections().unwrap();
-        let notifier = transport::event(node, name)
-            .unwrap()
-            .notifier_builder()
-            .create()
-            .unwrap();
-        Input {
-            publisher,
-            notifier,
-            pending: false,
-        }
-    }
-
-    fn send(&mut self, payload: T) {
-        self.publisher.send_copy(payload).unwrap();
-        self.pending = true;
-    }
-
-    /// Notifies once if anything was sent since the last call.
-    fn flush(&mut self) {
-        if std::mem::take(&mut self.pending) {
-            self.notifier.notify().unwrap();
-        }
-    }
-}
-
 /// The simulated meeting's payloads, in session-time order.
 fn meeting(seconds: f64, seed: u64) -> Vec<Outgoing> {
     let mut out = Vec::new();
@@ -300,16 +252,16 @@ fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handov
             match payloads[i] {
                 Outgoing::Gaze(frame) => {
                     sequence += 1;
-                    gaze.send(GazeFrame {
+                    gaze.queue(GazeFrame {
                         sequence,
                         source_timestamp_ns: gazecal_ipc_types::monotonic_ns(),
                         ..frame
                     });
                     frames += 1;
                 }
-                Outgoing::Target(p) => targets.send(p),
-                Outgoing::Speech(p) => speech.send(p),
-                Outgoing::Action(p) => actions.send(p),
+                Outgoing::Target(p) => targets.queue(p),
+                Outgoing::Speech(p) => speech.queue(p),
+                Outgoing::Action(p) => actions.queue(p),
             }
             i += 1;
         }
@@ -319,7 +271,7 @@ fn the_ipc_thread_allocates_nothing_per_frame_context_sample_or_parameter_handov
             StreamCode::Speech,
             StreamCode::Actions,
         ] {
-            clock.send(Watermark {
+            clock.queue(Watermark {
                 t,
                 source_timestamp_ns: gazecal_ipc_types::monotonic_ns(),
                 stream: stream.code(),
@@ -389,9 +341,9 @@ fn the_consumer_library_allocates_nothing_per_sample_on_either_path() {
     let mut local = LocalCorrector::open(&prefix, Wake::Blocking).unwrap();
     let mut stream = CorrectedStream::open(&prefix, Wake::Blocking).unwrap();
     let node = transport::node(&format!("alloc-consumer-{}", std::process::id())).unwrap();
-    let mut gaze = Input::open(&node, names.gaze(), &qos::GAZE);
-    let mut params = Input::open(&node, names.params(), &qos::PARAMS);
-    let mut corrected = Input::open(&node, names.corrected(), &qos::CORRECTED);
+    let gaze = Input::open(&node, names.gaze(), &qos::GAZE);
+    let params = Input::open(&node, names.params(), &qos::PARAMS);
+    let corrected = Input::open(&node, names.corrected(), &qos::CORRECTED);
 
     let mut latest: HashMap<Id, ModelParams> = HashMap::new();
     let mut served = 0u64;
@@ -408,7 +360,6 @@ fn the_consumer_library_allocates_nothing_per_sample_on_either_path() {
             p.params[4] = 0.01 * (generation % 7) as f64;
             p.params[9] = -0.005 * (generation % 5) as f64;
             params.send(p);
-            params.flush();
             latest.insert(user, p);
         }
         let frame = GazeFrame {
@@ -417,10 +368,8 @@ fn the_consumer_library_allocates_nothing_per_sample_on_either_path() {
             ..common::still_frame(user, k as f64 / 120.0, k + 1)
         };
         gaze.send(frame);
-        gaze.flush();
         let expected = latest[&user];
         corrected.send(correct(&frame, Some(&expected), 0));
-        corrected.flush();
         if k == WARM_UP {
             open_window();
         }

@@ -3,8 +3,14 @@
 
 #![allow(dead_code)]
 
+use gazecal_clients::transport::{self, IpcNode};
+use gazecal_ipc_types::qos;
 use gazecal_recording::{Record, RecordingWriter};
 use gazecal_simulator::Scenario;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -127,4 +133,62 @@ pub fn simulate(dir: &Path, name: &str, scenario: Scenario, seed: u64, seconds: 
         .expect("simulate");
     writer.finish().expect("finish");
     path
+}
+
+/// A publisher with its wake-up notifier on one of the service's input
+/// streams, opened once the service subscribed to it (so nothing sent is
+/// lost to a subscriber that is not there yet).
+pub struct Input<T: core::fmt::Debug + ZeroCopySend + 'static> {
+    pub publisher: Publisher<ipc::Service, T, ()>,
+    pub notifier: Notifier<ipc::Service>,
+    /// Whether [`Input::queue`] sent something not notified yet.
+    pending: bool,
+}
+
+impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Input<T> {
+    /// Waits (at most 10 s) for the service's subscriber on `name`, then
+    /// creates the publisher and the notifier.
+    pub fn open(node: &IpcNode, name: &str, qos: &qos::PubSub) -> Input<T> {
+        let service = transport::pub_sub::<T>(node, name, qos).unwrap();
+        let started = Instant::now();
+        while service.dynamic_config().number_of_subscribers() < 1 {
+            assert!(
+                started.elapsed() < Duration::from_secs(10),
+                "the service did not subscribe to {name}"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let publisher = service.publisher_builder().create().unwrap();
+        publisher.update_connections().unwrap();
+        let notifier = transport::event(node, name)
+            .unwrap()
+            .notifier_builder()
+            .create()
+            .unwrap();
+        Input {
+            publisher,
+            notifier,
+            pending: false,
+        }
+    }
+
+    /// Sends `payload` and wakes the service.
+    pub fn send(&self, payload: T) {
+        self.publisher.send_copy(payload).unwrap();
+        self.notifier.notify().unwrap();
+    }
+
+    /// Sends `payload` without waking the service: [`Input::flush`] does,
+    /// so that a test decides how many wake-ups there are.
+    pub fn queue(&mut self, payload: T) {
+        self.publisher.send_copy(payload).unwrap();
+        self.pending = true;
+    }
+
+    /// Notifies once if anything was queued since the last call.
+    pub fn flush(&mut self) {
+        if std::mem::take(&mut self.pending) {
+            self.notifier.notify().unwrap();
+        }
+    }
 }

@@ -46,21 +46,6 @@ const PACED_WARMUP_S: f64 = 30.0;
 /// Per-user frame rate of the paced runs.
 const RATE_HZ: f64 = 30.0;
 
-struct Options {
-    quick: bool,
-    json: bool,
-    paced_seconds: Option<f64>,
-    frames: Option<u64>,
-    paced_users: Option<usize>,
-    /// Only rows of these paths (`--paths a,b`), by their output names.
-    paths: Option<Vec<String>>,
-    /// Only rows with these wake policies (`--wakes a,b`).
-    wakes: Option<Vec<String>>,
-    /// `--service-config FILE`: the service's configuration instead of the default.
-    service_config: Option<PathBuf>,
-    background_priority: gazecal_service::BackgroundPriority,
-}
-
 /// End-to-end latency of gazecal's two serving paths — the service's corrected stream (path 1)
 /// and correction inside the consumer (path 2) — from the estimator's publish to the consumer's
 /// receipt, with refits running, against raw iceoryx2 relays and Unix-socket relays with the
@@ -103,8 +88,8 @@ struct Cli {
     service_config: Option<PathBuf>,
     /// Scheduling of the service's calibration and store threads: idle (SCHED_IDLE, the
     /// service's default), low (nice 19) or normal.
-    #[arg(long, value_name = "CLASS", default_value = "idle", value_parser = PossibleValuesParser::new(["idle", "low", "normal"]))]
-    background_priority: String,
+    #[arg(long, value_name = "CLASS", default_value = "idle", value_parser = background_priority)]
+    background_priority: gazecal_service::BackgroundPriority,
     /// A child process's role (internal: the driver starts its children with it).
     #[arg(long, hide = true, requires = "spec")]
     role: Option<String>,
@@ -114,39 +99,28 @@ struct Cli {
 }
 
 fn main() -> Result<()> {
-    let cli = Cli::parse();
+    let mut cli = Cli::parse();
     if let Some(role) = &cli.role {
         let spec: Spec = serde_json::from_str(cli.spec.as_deref().context("--spec missing")?)
             .context("--spec: not a row specification")?;
         return roles::run(role, &spec);
     }
-    let service_config = match &cli.service_config {
-        Some(path) => {
-            // Refused here, not in every row's service process.
-            gazecal_service::ServiceConfig::load(path)
-                .with_context(|| format!("--service-config {}", path.display()))?;
-            // The children may run in another directory.
-            Some(
-                std::fs::canonicalize(path)
-                    .with_context(|| format!("--service-config {}", path.display()))?,
-            )
-        }
-        None => None,
-    };
-    let background_priority =
-        serde_json::from_value(serde_json::Value::String(cli.background_priority.clone()))
-            .with_context(|| format!("--background-priority {:?}", cli.background_priority))?;
-    drive(&Options {
-        quick: cli.quick,
-        json: cli.json,
-        paced_seconds: cli.paced_seconds,
-        frames: cli.frames,
-        paced_users: cli.paced_users,
-        paths: cli.paths,
-        wakes: cli.wakes,
-        service_config,
-        background_priority,
-    })
+    if let Some(path) = &cli.service_config {
+        // Refused here, not in every row's service process.
+        gazecal_service::ServiceConfig::load(path)
+            .with_context(|| format!("--service-config {}", path.display()))?;
+        // The children may run in another directory.
+        let absolute =
+            std::fs::canonicalize(path).with_context(|| format!("--service-config {}", path.display()))?;
+        cli.service_config = Some(absolute);
+    }
+    drive(&cli)
+}
+
+/// `--background-priority`: the service configuration's own names.
+fn background_priority(name: &str) -> Result<gazecal_service::BackgroundPriority, String> {
+    serde_json::from_value(serde_json::Value::String(name.to_owned()))
+        .map_err(|_| format!("{name:?}: expected idle, low or normal"))
 }
 
 // ---------------------------------------------------------------- plan
@@ -223,8 +197,8 @@ fn plan(quick: bool) -> Vec<Planned> {
 
 #[derive(Debug, Clone, Serialize)]
 struct Row {
-    path: &'static str,
-    wake: &'static str,
+    path: PathKind,
+    wake: WakeKind,
     users: usize,
     rate_hz: Option<f64>,
     frames: u64,
@@ -295,7 +269,7 @@ fn load1() -> f64 {
 
 // ---------------------------------------------------------------- driver
 
-fn drive(options: &Options) -> Result<()> {
+fn drive(options: &Cli) -> Result<()> {
     let started = Instant::now();
     let load_start = loadavg();
     let mut load_max = load1();
@@ -374,27 +348,28 @@ fn drive(options: &Options) -> Result<()> {
         snapshot
             .iter()
             .find(|f| {
-                f.path == floor.name()
-                    && f.wake == row.wake
-                    && f.users == row.users
-                    && f.rate_hz == row.rate_hz
+                f.path == floor && f.wake == row.wake && f.users == row.users && f.rate_hz == row.rate_hz
             })
             .map(|f| (f.p50_us, f.p99_us))
     };
     for row in &mut rows {
-        let path = PathKind::from_name(row.path);
-        if let Some((p50, p99)) = find(row, path.floor()) {
+        if let Some((p50, p99)) = find(row, row.path.floor()) {
             row.raw_relay_p50_us = Some(p50);
             row.raw_relay_p99_us = Some(p99);
         }
-        if let Some((p50, p99)) = find(row, path.bare_floor()) {
+        if let Some((p50, p99)) = find(row, row.path.bare_floor()) {
             row.gaze_only_relay_p50_us = Some(p50);
             row.gaze_only_relay_p99_us = Some(p99);
         }
     }
     let cpu = rows
         .iter()
-        .find(|r| r.path == "corrected" && r.wake == "blocking" && r.users == 64 && r.rate_hz.is_some())
+        .find(|r| {
+            r.path == PathKind::Corrected
+                && r.wake == WakeKind::Blocking
+                && r.users == 64
+                && r.rate_hz.is_some()
+        })
         .and_then(|r| r.service_cpu_percent);
     let cpuinfo = read("/proc/cpuinfo");
     let doc = Document {
@@ -426,24 +401,6 @@ fn drive(options: &Options) -> Result<()> {
         print_table(&doc, started.elapsed());
     }
     Ok(())
-}
-
-impl PathKind {
-    fn from_name(name: &str) -> PathKind {
-        [
-            PathKind::Corrected,
-            PathKind::Local,
-            PathKind::RawRelay2hop,
-            PathKind::RawRelay1hop,
-            PathKind::RawRelay2hopCtx,
-            PathKind::RawRelay1hopCtx,
-            PathKind::UnixSocket2hop,
-            PathKind::UnixSocket1hop,
-        ]
-        .into_iter()
-        .find(|p| p.name() == name)
-        .unwrap_or(PathKind::Corrected)
-    }
 }
 
 fn print_table(doc: &Document, took: Duration) {
@@ -482,8 +439,8 @@ fn print_table(doc: &Document, took: Duration) {
     for r in &doc.rows {
         println!(
             "{:<17} {:<9} {:>5} {:>8} {:>7} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8} {:>8} {:>6} {:>6.2} {:>6} {:>6}",
-            r.path,
-            r.wake,
+            r.path.name(),
+            r.wake.name(),
             r.users,
             r.rate_hz.map_or("flat".to_owned(), |h| format!("{h} Hz")),
             r.frames,
@@ -506,7 +463,7 @@ fn print_table(doc: &Document, took: Duration) {
     println!("what spins:");
     let mut seen = Vec::new();
     for r in &doc.rows {
-        let key = format!("{} {}: {}", r.path, r.wake, r.spinning);
+        let key = format!("{} {}: {}", r.path.name(), r.wake.name(), r.spinning);
         if !seen.contains(&key) {
             println!("  {key}");
             seen.push(key);
@@ -700,8 +657,8 @@ fn run_processes(spec: &Spec) -> Result<Row> {
     };
     let _ = std::io::stderr().flush();
     Ok(Row {
-        path: spec.path.name(),
-        wake: spec.wake.name(),
+        path: spec.path,
+        wake: spec.wake,
         users: spec.users,
         rate_hz: spec.rate_hz,
         frames: result.measured,

@@ -20,12 +20,13 @@ use gazecal_ipc_types::{
     qos, ActionEvent, CorrectedGaze, GazeFrame, Payload, ServiceNames, SpeechEvent, StreamCode, TargetUpdate,
     Watermark, CORRECTED_FLAG_CALIBRATED,
 };
+use gazecal_service::hot::{wait_and_drain_fired, NOTIFY_BATCH};
 use gazecal_service::{ServiceConfig, WakePolicy};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::{ipc, CallbackProgression, SignalHandlingMode, WaitSetBuilder, ZeroCopySend};
+use iceoryx2::prelude::{ipc, SignalHandlingMode, WaitSetBuilder, ZeroCopySend};
 use serde::{Deserialize, Serialize};
 
 use crate::spec::{PathKind, Spec, WakeKind, HYBRID_SPIN_US};
@@ -48,8 +49,6 @@ pub const WARMUP_SPEED: f64 = 10.0;
 const SILENCE: Duration = Duration::from_secs(2);
 /// Poll timeout of the relay loops (they check for a stop signal in between).
 const RELAY_POLL: Duration = Duration::from_millis(20);
-/// The service's batch of notifications (`services/src/hot.rs`), for the same-traffic floor.
-const NOTIFY_BATCH: u32 = 16;
 
 fn ack_name(prefix: &str) -> String {
     format!("{prefix}/bench/ack")
@@ -369,24 +368,8 @@ fn context_relay(spec: &Spec, wake: Wake, stop: &AtomicBool) -> Result<()> {
             std::thread::yield_now();
             continue;
         }
-        let mut ready = 0u64;
         // The stop signal interrupts the wait with an error; the loop condition decides.
-        let _ = waitset.wait_and_process_once_with_timeout(
-            |id| {
-                for (k, guard) in guards.iter().enumerate() {
-                    if id.has_event_from(guard) {
-                        ready |= 1 << k;
-                    }
-                }
-                CallbackProgression::Continue
-            },
-            RELAY_POLL,
-        );
-        for (k, listener) in listeners.iter().enumerate() {
-            if ready & (1 << k) != 0 {
-                let _ = listener.try_wait(|_| {});
-            }
-        }
+        let _ = wait_and_drain_fired(&waitset, &guards, &listeners, RELAY_POLL);
     }
     drop(guards);
     Ok(())
