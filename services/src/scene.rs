@@ -1,6 +1,12 @@
 //! The IPC thread's own small copy of the scene — target positions only —
 //! so that it can give each corrected frame its VFOA without waiting for
 //! the calibration thread. Fixed capacity, no allocation after start.
+//!
+//! Targets are found by a 64-bit fingerprint of their id first and the
+//! full 32-byte id second: every target update and every frame's "which
+//! target is the viewer" scan compares one word per target instead of 32
+//! bytes (at 64 users, 64 updates and 64 frames per 30 Hz tick each scan up
+//! to 64 targets).
 
 use gazecal_engine::geometry::head_rotation;
 use gazecal_engine::vfoa::nearest_target;
@@ -14,6 +20,7 @@ pub const MAX_TARGETS: usize = 64;
 /// Target positions by id (see the module doc).
 #[derive(Debug, Clone)]
 pub struct HotScene {
+    fingerprints: Vec<u64>,
     ids: Vec<Id>,
     positions: Vec<Point3<f64>>,
 }
@@ -21,24 +28,41 @@ pub struct HotScene {
 impl Default for HotScene {
     fn default() -> Self {
         HotScene {
+            fingerprints: Vec::with_capacity(MAX_TARGETS),
             ids: Vec::with_capacity(MAX_TARGETS),
             positions: Vec::with_capacity(MAX_TARGETS),
         }
     }
 }
 
+/// All 32 bytes of an id folded into one word. Equal ids have equal
+/// fingerprints; unequal ones rarely do, and a match is confirmed on the
+/// full id, so a collision costs a comparison, never a wrong target.
+fn fingerprint(id: &Id) -> u64 {
+    let b = id.as_bytes();
+    let word = |k: usize| {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(&b[8 * k..8 * k + 8]);
+        u64::from_le_bytes(w)
+    };
+    word(0) ^ word(1).rotate_left(17) ^ word(2).rotate_left(34) ^ word(3).rotate_left(51)
+}
+
 impl HotScene {
     /// Applies a validated update; beyond [`MAX_TARGETS`] new targets are
     /// ignored (returns false).
     pub fn apply(&mut self, update: &TargetUpdate) -> bool {
-        let index = self.ids.iter().position(|id| *id == update.id);
+        let key = fingerprint(&update.id);
+        let index = self.index_of(key, &update.id);
         match (update.op(), index) {
             (Ok(TargetOp::Remove), Some(i)) => {
+                self.fingerprints.swap_remove(i);
                 self.ids.swap_remove(i);
                 self.positions.swap_remove(i);
             }
             (Ok(TargetOp::Update), Some(i)) => self.positions[i] = Point3::from(update.pos),
             (Ok(TargetOp::Update), None) if self.ids.len() < MAX_TARGETS => {
+                self.fingerprints.push(key);
                 self.ids.push(update.id);
                 self.positions.push(Point3::from(update.pos));
             }
@@ -55,7 +79,100 @@ impl HotScene {
     pub fn vfoa(&self, frame: &GazeFrame, gaze: Angles, threshold: f64) -> Option<Id> {
         let rotation = head_rotation(frame.head_rot).ok()?;
         let eye = Point3::from(frame.eye);
-        let own = |k: usize| self.ids[k] == frame.user;
-        nearest_target(gaze, &eye, &rotation, &self.positions, own, threshold).map(|k| self.ids[k])
+        let own = self.index_of(fingerprint(&frame.user), &frame.user);
+        let skip = |k: usize| Some(k) == own;
+        nearest_target(gaze, &eye, &rotation, &self.positions, skip, threshold).map(|k| self.ids[k])
+    }
+
+    /// Where the target `id` (with fingerprint `key`) is kept.
+    fn index_of(&self, key: u64, id: &Id) -> Option<usize> {
+        self.fingerprints
+            .iter()
+            .zip(&self.ids)
+            .position(|(&k, other)| k == key && other == id)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gazecal_engine::geometry::angles;
+    use gazecal_engine::vfoa::nearest_target_by_definition;
+    use gazecal_ipc_types::Payload;
+    use proptest::prelude::*;
+
+    /// Ids that share long prefixes (what fingerprints must still tell
+    /// apart) and differ only in their last bytes.
+    fn id(n: u8) -> Id {
+        let mut s = String::from("meeting-room-4-participant-");
+        s.push(char::from(b'a' + n % 26));
+        s.push(char::from(b'a' + n / 26));
+        Id::new(&s).unwrap_or(Id::EMPTY)
+    }
+
+    fn update(n: u8, pos: [f64; 3], remove: bool) -> TargetUpdate {
+        let mut u = TargetUpdate::ZEROED;
+        u.id = id(n);
+        u.pos = pos;
+        u.op = if remove {
+            TargetOp::Remove
+        } else {
+            TargetOp::Update
+        }
+        .code();
+        u
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// After any sequence of updates and removals (over more ids than
+        /// fit), the scene holds exactly what a plain list keyed by the full
+        /// id holds, and every viewer's VFOA is the definition's over it.
+        #[test]
+        fn the_scene_is_a_list_keyed_by_id(
+            ops in proptest::collection::vec(
+                (0..80u8, -3.0..3.0f64, 0.5..2.0f64, -3.0..3.0f64, proptest::bool::weighted(0.2)),
+                1..300,
+            ),
+            viewer in 0..80u8,
+            aim in 0..80u8,
+        ) {
+            let mut scene = HotScene::default();
+            let mut reference: Vec<(Id, Point3<f64>)> = Vec::new();
+            for &(n, x, y, z, remove) in &ops {
+                let u = update(n, [x, y, z], remove);
+                let applied = scene.apply(&u);
+                let at = reference.iter().position(|(i, _)| *i == u.id);
+                match (remove, at) {
+                    (true, Some(i)) => drop(reference.swap_remove(i)),
+                    (false, Some(i)) => reference[i].1 = Point3::from(u.pos),
+                    (false, None) if reference.len() < MAX_TARGETS => reference.push((u.id, Point3::from(u.pos))),
+                    (false, None) => prop_assert!(!applied, "a full scene refuses a new target"),
+                    (true, None) => {}
+                }
+            }
+            prop_assert_eq!(&scene.ids, &reference.iter().map(|(i, _)| *i).collect::<Vec<_>>());
+            prop_assert_eq!(&scene.positions, &reference.iter().map(|(_, p)| *p).collect::<Vec<_>>());
+            prop_assert!(scene.fingerprints.iter().zip(&scene.ids).all(|(&k, i)| k == fingerprint(i)));
+
+            let mut frame = GazeFrame::ZEROED;
+            frame.user = id(viewer);
+            frame.eye = [0.0, 1.2, -2.0];
+            frame.head_rot = [1.0, 0.0, 0.0, 0.0];
+            let positions: Vec<_> = reference.iter().map(|(_, p)| *p).collect();
+            let rotation = head_rotation(frame.head_rot).map_err(|e| TestCaseError::fail(format!("{e:?}")))?;
+            let eye = Point3::from(frame.eye);
+            let gaze = reference
+                .iter()
+                .find(|(i, _)| *i == id(aim))
+                .and_then(|(_, p)| gazecal_engine::geometry::target_direction(&eye, &rotation, p))
+                .unwrap_or(angles(0.1, 0.0));
+            let threshold = 10f64.to_radians();
+            let own = |k: usize| reference[k].0 == frame.user;
+            let expected = nearest_target_by_definition(gaze, &eye, &rotation, &positions, own, threshold, &mut Vec::new())
+                .map(|k| reference[k].0);
+            prop_assert_eq!(scene.vfoa(&frame, gaze, threshold), expected);
+        }
     }
 }
