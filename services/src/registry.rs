@@ -6,8 +6,15 @@
 //! by index; a slot's `generation` changes whenever it is given to another
 //! user, so late parameter updates for a departed user are never applied to
 //! the next one.
+//!
+//! Keys are hashed with foldhash (randomly seeded per process), not the
+//! standard SipHash: the lookup runs for every frame, and a 32-byte key
+//! costs SipHash several times what it costs foldhash. The keys come from
+//! local publishers and the table never holds more than `capacity` users,
+//! so the weaker flooding resistance bounds a hostile publisher to slower
+//! lookups within that capacity.
 
-use std::collections::HashMap;
+use foldhash::HashMap;
 
 /// Fixed-size user key (the IPC id bytes).
 pub type UserKey = [u8; 32];
@@ -55,7 +62,7 @@ impl Registry {
     pub fn new(capacity: usize, idle_timeout: f64) -> Self {
         let capacity = capacity.max(1);
         Registry {
-            by_key: HashMap::with_capacity(capacity),
+            by_key: HashMap::with_capacity_and_hasher(capacity, Default::default()),
             slots: (0..capacity)
                 .map(|_| Slot {
                     key: None,
