@@ -50,12 +50,14 @@ pub fn estimate_vfoa(gaze: Angles, targets: &[TargetView], threshold: f64) -> Vf
     best
 }
 
-/// Margin, in cosine, within which a target stays a candidate after the
-/// fast screen of [`nearest_target`]. Rounding moves the screened cosines
-/// and the exact distances by ~10⁻¹⁵; this is a million times that.
+/// Margin, in signed squared cosine (`c·|c|`), within which a target stays
+/// a candidate after the fast screen of [`nearest_target`]. Since
+/// `d(c·|c|)/dc = 2|c| ≤ 2`, a target screened out has a cosine at least
+/// half this below the best one; rounding moves the screened values and the
+/// exact distances by ~10⁻¹⁵, a million times less.
 const SCREEN_MARGIN: f64 = 1e-9;
 
-/// Screened cosines [`nearest_target`] keeps between its two passes; beyond
+/// Screened values [`nearest_target`] keeps between its two passes; beyond
 /// that many targets they are computed again.
 const SCREEN_KEPT: usize = 64;
 
@@ -69,14 +71,17 @@ const SCREEN_KEPT: usize = 64;
 /// Why not just that: the hot path gives every frame its VFOA among up to
 /// 64 targets, and converting each target to angles and back costs three
 /// `atan2`, four `sin_cos` and a `hypot` per target (≈ 10 µs a frame at 64
-/// targets). Here every target is first screened by the cosine between the
-/// gaze, turned into the world frame once, and the vector from the eye to
-/// the target (a dot product and a square root); only targets within
-/// [`SCREEN_MARGIN`] of the best cosine — the winner and any near-tie,
-/// usually one target — get the exact distance.
-/// Since the cosine is monotone in the angle and rounding moves either by
-/// ~10⁻¹⁵, a screened-out target is always farther than the best one, so
-/// the result, ties included, is exactly [`estimate_vfoa`]'s.
+/// targets). Here every target is first screened by the cosine `c` between
+/// the gaze, turned into the world frame once, and the vector `v` from the
+/// eye to the target — as its signed square `c·|c| = (g·v)·|g·v| / |v|²`,
+/// which orders targets as the cosine does without a square root (a dot
+/// product, a squared norm and a division per target); only targets within
+/// [`SCREEN_MARGIN`] of the best — the winner and any near-tie, usually one
+/// target — get the exact distance.
+/// Since `c·|c|` is monotone in the cosine, the cosine in the angle, and
+/// rounding moves either by ~10⁻¹⁵, a screened-out target is always
+/// farther than the best one, so the result, ties included, is exactly
+/// [`estimate_vfoa`]'s.
 pub fn nearest_target(
     gaze: Angles,
     eye: &Point3<f64>,
@@ -88,19 +93,20 @@ pub fn nearest_target(
     // The gaze turned into the world frame once, instead of every target
     // into the HCS: a rotation keeps dot products and norms.
     let g = head_rot * direction(gaze);
-    // The cosine of each target, NaN where it cannot be screened (a zero
-    // or non-finite vector): such a target is always checked exactly.
+    // The signed squared cosine of each target, NaN where it cannot be
+    // screened (a zero or non-finite vector): such a target is always
+    // checked exactly.
     let cosine = |pos: &Point3<f64>| {
         let v = pos - eye;
-        let norm = v.norm();
-        let c = g.dot(&v) / norm;
+        let dot = g.dot(&v);
+        let c = dot * dot.abs() / v.norm_squared();
         if c.is_finite() {
             c
         } else {
             f64::NAN
         }
     };
-    // The first targets' cosines are kept for the second pass (on the
+    // The first targets' values are kept for the second pass (on the
     // stack: this runs for every frame of the hot path).
     let mut kept = [f64::NAN; SCREEN_KEPT];
     let mut best_cosine = f64::NEG_INFINITY;
