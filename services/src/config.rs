@@ -41,6 +41,9 @@ pub enum Serving {
     Ordered,
 }
 
+/// Upper bound of `max_targets`: every frame's VFOA scans every tracked target.
+pub const MAX_TARGETS_LIMIT: usize = 4096;
+
 /// Everything the service is configured with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -64,6 +67,10 @@ pub struct ServiceConfig {
     pub seed: u64,
     /// VFOA threshold, degrees.
     pub vfoa_threshold_deg: f64,
+    /// Most targets (people, objects) the IPC thread tracks at once for the
+    /// VFOA of each frame; updates of further targets are left out of it
+    /// (warned about) until one is removed. Sized at start.
+    pub max_targets: usize,
     /// Records a stream may queue while the others catch up.
     pub align_capacity: usize,
     /// Seconds a silent stream may hold the others back.
@@ -139,6 +146,7 @@ impl Default for ServiceConfig {
             serving: Serving::Immediate,
             seed: 0,
             vfoa_threshold_deg: 10.0,
+            max_targets: crate::scene::DEFAULT_MAX_TARGETS,
             align_capacity: 65_536,
             align_max_lag_s: 0.5,
             input: crate::guard::InputConfig::default(),
@@ -225,6 +233,9 @@ impl ServiceConfig {
         if !(0.0..=180.0).contains(&self.vfoa_threshold_deg) || self.vfoa_threshold_deg == 0.0 {
             return Err(invalid("vfoa_threshold_deg", "must be in (0, 180]"));
         }
+        if !(1..=MAX_TARGETS_LIMIT).contains(&self.max_targets) {
+            return Err(invalid("max_targets", "must be between 1 and 4096"));
+        }
         if self.align_capacity == 0 || self.align_max_lag_s.is_nan() || self.align_max_lag_s < 0.0 {
             return Err(invalid("align_capacity", "and align_max_lag_s must be positive"));
         }
@@ -282,6 +293,9 @@ serving = "immediate"
 seed = 0
 # VFOA threshold, degrees.
 vfoa_threshold_deg = 10.0
+# Most targets (people and objects) tracked at once for each frame's VFOA;
+# updates of further targets are left out of it, with a warning.
+max_targets = 128
 # Records a stream may queue while the others catch up, and how long (s) a
 # silent stream may hold the others back.
 align_capacity = 65536
@@ -412,6 +426,16 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("x.toml") && e.contains("capacity"), "{e}");
+        for bad in ["max_targets = 0", "max_targets = 4097"] {
+            let e = ServiceConfig::parse(bad, "x.toml").unwrap_err().to_string();
+            assert!(e.contains("max_targets"), "{e}");
+        }
+        assert_eq!(
+            ServiceConfig::parse("max_targets = 300", "x.toml")
+                .map(|c| c.max_targets)
+                .ok(),
+            Some(300)
+        );
         let e = ServiceConfig::parse("capacty = 3", "x.toml")
             .unwrap_err()
             .to_string();

@@ -8,7 +8,7 @@
 //! ([`crate::guard`]: times, duplicates, rate limit); a refused one is
 //! counted under its reason and dropped, never forwarded. Per frame it does
 //! a hash lookup in a table sized at start, a 2×2 affine correction, a
-//! VFOA over at most 64 targets and one zero-copy publish: no allocation of
+//! VFOA over at most `max_targets` targets and one zero-copy publish: no allocation of
 //! its own (iceoryx2 0.10 boxes a small state per loaned sample and per
 //! wait-set wake-up; `tests/hot_path_allocations.rs` tells the two apart), no
 //! lock, and never a wait for a refit (refits run on the calibration thread,
@@ -233,7 +233,10 @@ pub fn run(
         };
         config.capacity
     ];
-    let mut scene = HotScene::default();
+    let mut scene = HotScene::with_capacity(config.max_targets);
+    // Target updates left out of a full scene since the last warning.
+    let mut scene_full = 0u64;
+    let mut scene_full_warned_ns = 0u64;
     let input = config.input;
     let mut stats = HotStats::new(input.log_interval_s);
     let mut clock = SessionClock::default();
@@ -305,7 +308,20 @@ pub fn run(
             now_ns,
         };
         let (n, more) = drain(&ports.targets, limit, &mut guard, |update, stats| {
-            scene.apply(&update);
+            if !scene.apply(&update) {
+                scene_full += 1;
+                let interval_ns = (input.log_interval_s * 1e9) as u64;
+                if scene_full_warned_ns == 0 || now_ns.saturating_sub(scene_full_warned_ns) >= interval_ns {
+                    tracing::warn!(
+                        target_id = %update.id,
+                        left_out = scene_full,
+                        max_targets = config.max_targets,
+                        "the scene is full: target updates are left out of the VFOA until a target is removed (raise max_targets)"
+                    );
+                    scene_full = 0;
+                    scene_full_warned_ns = now_ns.max(1);
+                }
+            }
             forward(to_calib, Inbound::Target(update), stats);
         })?;
         (work, cut) = (work + n, cut | more);

@@ -6,7 +6,8 @@
 //! full 32-byte id second: every target update and every frame's "which
 //! target is the viewer" scan compares one word per target instead of 32
 //! bytes (at 64 users, 64 updates and 64 frames per 30 Hz tick each scan up
-//! to 64 targets).
+//! to 64 targets; a scene holds up to the configured `max_targets`, 128 by
+//! default, sized at start).
 
 use gazecal_engine::geometry::head_rotation;
 use gazecal_engine::vfoa::nearest_target;
@@ -14,12 +15,14 @@ use gazecal_engine::Angles;
 use gazecal_ipc_types::{GazeFrame, Id, TargetOp, TargetUpdate};
 use nalgebra::Point3;
 
-/// Most targets tracked at once.
-pub const MAX_TARGETS: usize = 64;
+/// Targets tracked by [`HotScene::default`] (the service sizes its scene
+/// from its configuration's `max_targets`).
+pub const DEFAULT_MAX_TARGETS: usize = 128;
 
 /// Target positions by id (see the module doc).
 #[derive(Debug, Clone)]
 pub struct HotScene {
+    capacity: usize,
     fingerprints: Vec<u64>,
     ids: Vec<Id>,
     positions: Vec<Point3<f64>>,
@@ -27,11 +30,7 @@ pub struct HotScene {
 
 impl Default for HotScene {
     fn default() -> Self {
-        HotScene {
-            fingerprints: Vec::with_capacity(MAX_TARGETS),
-            ids: Vec::with_capacity(MAX_TARGETS),
-            positions: Vec::with_capacity(MAX_TARGETS),
-        }
+        HotScene::with_capacity(DEFAULT_MAX_TARGETS)
     }
 }
 
@@ -49,8 +48,20 @@ fn fingerprint(id: &Id) -> u64 {
 }
 
 impl HotScene {
-    /// Applies a validated update; beyond [`MAX_TARGETS`] new targets are
-    /// ignored (returns false).
+    /// Room for `capacity` targets (at least one), allocated here: applying
+    /// updates never allocates.
+    pub fn with_capacity(capacity: usize) -> Self {
+        let capacity = capacity.max(1);
+        HotScene {
+            capacity,
+            fingerprints: Vec::with_capacity(capacity),
+            ids: Vec::with_capacity(capacity),
+            positions: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Applies a validated update; when the scene is full, a new target is
+    /// left out (returns false) until another is removed.
     pub fn apply(&mut self, update: &TargetUpdate) -> bool {
         let key = fingerprint(&update.id);
         let index = self.index_of(key, &update.id);
@@ -61,7 +72,7 @@ impl HotScene {
                 self.positions.swap_remove(i);
             }
             (Ok(TargetOp::Update), Some(i)) => self.positions[i] = Point3::from(update.pos),
-            (Ok(TargetOp::Update), None) if self.ids.len() < MAX_TARGETS => {
+            (Ok(TargetOp::Update), None) if self.ids.len() < self.capacity => {
                 self.fingerprints.push(key);
                 self.ids.push(update.id);
                 self.positions.push(Point3::from(update.pos));
@@ -126,8 +137,8 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(300))]
 
-        /// After any sequence of updates and removals (over more ids than
-        /// fit), the scene holds exactly what a plain list keyed by the full
+        /// After any sequence of updates and removals (over 80 ids, in scenes
+        /// of room for 1 to 99), the scene holds exactly what a plain list keyed by the full
         /// id holds, and every viewer's VFOA is the definition's over it.
         #[test]
         fn the_scene_is_a_list_keyed_by_id(
@@ -137,8 +148,9 @@ mod tests {
             ),
             viewer in 0..80u8,
             aim in 0..80u8,
+            capacity in 1..100usize,
         ) {
-            let mut scene = HotScene::default();
+            let mut scene = HotScene::with_capacity(capacity);
             let mut reference: Vec<(Id, Point3<f64>)> = Vec::new();
             for &(n, x, y, z, remove) in &ops {
                 let u = update(n, [x, y, z], remove);
@@ -147,7 +159,7 @@ mod tests {
                 match (remove, at) {
                     (true, Some(i)) => drop(reference.swap_remove(i)),
                     (false, Some(i)) => reference[i].1 = Point3::from(u.pos),
-                    (false, None) if reference.len() < MAX_TARGETS => reference.push((u.id, Point3::from(u.pos))),
+                    (false, None) if reference.len() < capacity => reference.push((u.id, Point3::from(u.pos))),
                     (false, None) => prop_assert!(!applied, "a full scene refuses a new target"),
                     (true, None) => {}
                 }
