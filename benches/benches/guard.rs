@@ -115,7 +115,11 @@ fn admission(c: &mut Criterion) {
         })
     });
     group.finish();
-    assert!(rejects.count(gazecal_ipc_types::RejectReason::Duplicate) > 0);
+    // Checked only when that bench ran (a name filter such as `-- before`
+    // skips it): every frame it admitted again was refused as a duplicate.
+    if k > 0 {
+        assert!(rejects.count(gazecal_ipc_types::RejectReason::Duplicate) > 0);
+    }
 }
 
 /// The hot path's admission of a frame, as in `services/src/hot.rs`.
