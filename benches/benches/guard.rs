@@ -122,7 +122,7 @@ fn admission(c: &mut Criterion) {
     }
 }
 
-/// The hot path's admission of a frame, as in `services/src/hot.rs`.
+/// The hot path's admission of a frame, as in `services/src/hot/state.rs` (`HotState::frame`).
 #[allow(clippy::too_many_arguments)]
 fn admit(
     f: &GazeFrame,

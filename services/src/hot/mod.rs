@@ -15,19 +15,24 @@
 //! whose results arrive through the other ring). It reads at most
 //! `input.drain_per_round` samples from a port before turning to the next,
 //! so a flooded port cannot hold up the others.
+//!
+//! This module holds the ports, the loop, the waits and the notifications;
+//! what is done with each sample is [`HotState`]'s (`state.rs`), which has
+//! no port and can be driven in-process (the `hot_tick` bench).
 
-use crate::calib::{corrected_frame, to_angles};
-use crate::config::{ServiceConfig, Serving, WakePolicy};
-use crate::guard::{check_source_clock, InputConfig, Rejects, SessionClock, Stream, UserGate};
+mod state;
+
+pub use state::{ContextSample, HotState, Installed};
+
+use crate::config::{ServiceConfig, WakePolicy};
+use crate::guard::Rejects;
 use crate::messages::{Inbound, Outbound};
-use crate::registry::{Lookup, Registry, UserKey};
-use crate::scene::HotScene;
+use crate::registry::UserKey;
 use anyhow::Context;
 use gazecal_ipc_types::monotonic_ns;
 use gazecal_ipc_types::{
-    qos, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id, ModelCode,
-    ModelParams, Payload, RejectReason, ServiceNames, SpeechEvent, Status, StreamCode, TargetUpdate,
-    VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
+    qos, ActionEvent, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, ModelParams, Payload,
+    ServiceNames, SpeechEvent, TargetUpdate, Watermark,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -185,16 +190,6 @@ impl Ports {
     }
 }
 
-/// What the IPC thread keeps per slot: the parameters in use, the
-/// generation of the user holding the slot, and the guard's state of that
-/// user (last frame, rate limiter).
-#[derive(Debug, Clone, Copy)]
-struct SlotState {
-    generation: u32,
-    params: Option<ModelParams>,
-    gate: UserGate,
-}
-
 /// The last parameters of users not served now (read from the store at
 /// start, and kept when a user leaves), so that a returning user's first
 /// frame is corrected with their model before the calibration thread has
@@ -212,7 +207,7 @@ pub fn run(
     to_calib: &mut rtrb::Producer<Inbound>,
     from_calib: &mut rtrb::Consumer<Outbound>,
     calib_thread: &Thread,
-    mut known: KnownParams,
+    known: KnownParams,
 ) -> anyhow::Result<HotStats> {
     let names = ServiceNames::new(&config.prefix).context("service-name prefix")?;
     let ports = Ports::open(&names)?;
@@ -224,24 +219,8 @@ pub fn run(
     for listener in &ports.listeners {
         guards.push(waitset.attach_notification(listener).context("attach listener")?);
     }
-    let mut registry = Registry::new(config.capacity, config.idle_timeout_s);
-    let mut slots = vec![
-        SlotState {
-            generation: 0,
-            params: None,
-            gate: UserGate::default(),
-        };
-        config.capacity
-    ];
-    let mut scene = HotScene::with_capacity(config.max_targets);
-    // Target updates left out of a full scene since the last warning.
-    let mut scene_full = 0u64;
-    let mut scene_full_warned_ns = 0u64;
-    let input = config.input;
-    let mut stats = HotStats::new(input.log_interval_s);
-    let mut clock = SessionClock::default();
-    let limit = input.drain_per_round;
-    let threshold = config.vfoa_threshold_deg.to_radians();
+    let mut state = HotState::new(config, known, to_calib);
+    let limit = config.input.drain_per_round;
     let started = Instant::now();
     let mut last_work = Instant::now();
     let mut last_unpark = Instant::now()
@@ -268,6 +247,10 @@ pub fn run(
         // watermark covers is visible once the watermark is, and has been
         // forwarded once every port was found empty after it. While marks
         // wait for that (a drain was cut at its limit), no new ones are read.
+        // The session clock advances when a mark is forwarded, after the
+        // streams it covers were drained: advanced on reading, a sample sent
+        // just before the mark (still unread on its own port) could count
+        // as older than its stream's latest time.
         if n_marks == 0 {
             while n_marks < MARKS_PER_ROUND {
                 let Some(sample) = ports.clock.receive().context("clock")? else {
@@ -276,62 +259,19 @@ pub fn run(
                 let mark = *sample;
                 drop(sample);
                 work += 1;
-                stats.received += 1;
-                let checked = mark.validate().and_then(|()| mark.stream());
-                let code = match checked {
-                    Ok(code) => code,
-                    Err(e) => {
-                        stats.rejects.invalid(&e, Stream::Clock, None, now_ns);
-                        continue;
-                    }
-                };
-                let guarded = check_source_clock(mark.source_timestamp_ns, now_ns, &input)
-                    .and_then(|()| clock.check(code, mark.t, now_ns, &input));
-                if let Err(r) = guarded {
-                    stats.rejects.refuse(r.reason, Stream::Clock, None, &r, now_ns);
-                    continue;
+                if let Some(mark) = state.mark(mark, now_ns) {
+                    marks[n_marks] = mark;
+                    n_marks += 1;
                 }
-                // The session clock advances when the mark is forwarded,
-                // after the streams it covers were drained: advanced now, a
-                // sample sent just before the mark (still unread on its own
-                // port) could count as older than its stream's latest time.
-                marks[n_marks] = mark;
-                n_marks += 1;
             }
         }
 
         // Context first, so that a frame sees the targets published before it.
-        let mut guard = Guard {
-            input: &input,
-            clock: &mut clock,
-            stats: &mut stats,
-            now_ns,
-        };
-        let (n, more) = drain(&ports.targets, limit, &mut guard, |update, stats| {
-            if !scene.apply(&update) {
-                scene_full += 1;
-                let interval_ns = (input.log_interval_s * 1e9) as u64;
-                if scene_full_warned_ns == 0 || now_ns.saturating_sub(scene_full_warned_ns) >= interval_ns {
-                    tracing::warn!(
-                        target_id = %update.id,
-                        left_out = scene_full,
-                        max_targets = config.max_targets,
-                        "the scene is full: target updates are left out of the VFOA until a target is removed (raise max_targets)"
-                    );
-                    scene_full = 0;
-                    scene_full_warned_ns = now_ns.max(1);
-                }
-            }
-            forward(to_calib, Inbound::Target(update), stats);
-        })?;
+        let (n, more) = drain(&ports.targets, limit, |u| state.context(u, now_ns))?;
         (work, cut) = (work + n, cut | more);
-        let (n, more) = drain(&ports.speech, limit, &mut guard, |event, stats| {
-            forward(to_calib, Inbound::Speech(event), stats)
-        })?;
+        let (n, more) = drain(&ports.speech, limit, |e| state.context(e, now_ns))?;
         (work, cut) = (work + n, cut | more);
-        let (n, more) = drain(&ports.actions, limit, &mut guard, |event, stats| {
-            forward(to_calib, Inbound::Action(event), stats)
-        })?;
+        let (n, more) = drain(&ports.actions, limit, |e| state.context(e, now_ns))?;
         (work, cut) = (work + n, cut | more);
 
         let mut frames_read = 0;
@@ -342,97 +282,9 @@ pub fn run(
             let frame = *sample;
             drop(sample);
             frames_read += 1;
-            let receive_ns = monotonic_ns();
-            stats.received += 1;
-            stats.frames += 1;
-            if let Err(e) = frame.validate() {
-                stats
-                    .rejects
-                    .invalid(&e, Stream::Gaze, Some(&frame.user), receive_ns);
-                continue;
+            if let Some(out) = state.frame(frame, monotonic_ns(), now) {
+                publish(&ports, out, &mut state, &mut unnotified)?;
             }
-            let guarded = check_source_clock(frame.source_timestamp_ns, receive_ns, &input)
-                .and_then(|()| clock.check(StreamCode::Gaze, frame.t, receive_ns, &input));
-            if let Err(r) = guarded {
-                stats
-                    .rejects
-                    .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
-                continue;
-            }
-            let slot = match registry.lookup(frame.user.as_bytes(), now) {
-                Lookup::Known(slot) => {
-                    let gate = &slots[slot.index as usize].gate;
-                    if let Err(r) = gate.check(frame.t, frame.sequence, &input) {
-                        stats
-                            .rejects
-                            .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
-                        continue;
-                    }
-                    slot
-                }
-                Lookup::Joined(slot) => {
-                    slots[slot.index as usize] = SlotState {
-                        generation: slot.generation,
-                        params: known.get(frame.user.as_bytes()).copied(),
-                        gate: UserGate::default(),
-                    };
-                    tracing::info!(user = %frame.user, slot = slot.index, "user joined");
-                    forward(
-                        to_calib,
-                        Inbound::Joined {
-                            slot,
-                            user: frame.user,
-                        },
-                        &mut stats,
-                    );
-                    slot
-                }
-                Lookup::Refused => {
-                    let detail = "every slot is taken";
-                    stats.rejects.refuse(
-                        RejectReason::OverCapacity,
-                        Stream::Gaze,
-                        Some(&frame.user),
-                        &detail,
-                        receive_ns,
-                    );
-                    continue;
-                }
-            };
-            let state = &mut slots[slot.index as usize];
-            state.gate.admit(frame.t, frame.sequence, &input);
-            clock.advance(StreamCode::Gaze, frame.t, receive_ns);
-            if config.serving == Serving::Immediate {
-                let corrected = state.params.map(|p| p.apply(frame.gaze, frame.head));
-                let gaze = to_angles(corrected.unwrap_or(frame.gaze));
-                let mut out = corrected_frame(&frame, gaze, receive_ns);
-                match scene.vfoa(&frame, gaze, threshold) {
-                    Some(target) => {
-                        out.vfoa_kind = VfoaKind::Target.code();
-                        out.vfoa_target = target;
-                    }
-                    None => out.vfoa_kind = VfoaKind::Aversion.code(),
-                }
-                if let Some(p) = state.params {
-                    out.model = p.model;
-                    out.sample_count = p.sample_count;
-                    out.params_generation = p.generation;
-                    out.flags |= CORRECTED_FLAG_CALIBRATED;
-                }
-                if frame.is_blink() {
-                    out.flags |= CORRECTED_FLAG_BLINK;
-                }
-                publish(&ports, out, &mut stats, &mut unnotified)?;
-            }
-            forward(
-                to_calib,
-                Inbound::Frame {
-                    frame,
-                    slot,
-                    receive_ns,
-                },
-                &mut stats,
-            );
         }
         notify(&ports, &mut unnotified);
         work += frames_read;
@@ -440,27 +292,20 @@ pub fn run(
 
         if !cut {
             for mark in &marks[..n_marks] {
-                if let Ok(code) = mark.stream() {
-                    clock.advance(code, mark.t, now_ns);
-                }
-                forward(to_calib, Inbound::Watermark(*mark), &mut stats);
+                state.forward_mark(*mark, now_ns);
             }
             n_marks = 0;
         }
 
         while let Ok(message) = from_calib.pop() {
             work += 1;
-            match message {
-                Outbound::Params { slot, params } => {
-                    let state = &mut slots[slot.index as usize];
-                    if state.generation == slot.generation {
-                        // Model `None`: the user is uncalibrated again (reset, deleted).
-                        state.params = (params.model != ModelCode::None.code()).then_some(params);
-                        ports.params.send_copy(params).context("publish params")?;
-                        let _ = ports.params_event.notify();
-                    }
+            match state.install(message) {
+                Installed::Params(params) => {
+                    ports.params.send_copy(params).context("publish params")?;
+                    let _ = ports.params_event.notify();
                 }
-                Outbound::Corrected(c) => publish(&ports, c, &mut stats, &mut unnotified)?,
+                Installed::Corrected(c) => publish(&ports, c, &mut state, &mut unnotified)?,
+                Installed::Nothing => {}
             }
         }
         notify(&ports, &mut unnotified);
@@ -471,9 +316,8 @@ pub fn run(
                 break;
             };
             requests += 1;
-            stats.received += 1;
             let request = *active;
-            let response = answer(&request, &registry, &slots, &mut known, to_calib, &mut stats);
+            let response = state.answer(&request);
             active.send_copy(response).context("control response")?;
         }
         work += requests;
@@ -490,21 +334,7 @@ pub fn run(
         }
         if last_housekeeping.elapsed() >= Duration::from_millis(100) {
             last_housekeeping = Instant::now();
-            let mut expired = false;
-            registry.expire(now, |slot, key| {
-                let user = Id::from_bytes(key);
-                tracing::info!(user = %user, "user expired");
-                match slots[slot.index as usize].params.take() {
-                    Some(params) => drop(known.insert(key, params)),
-                    None => drop(known.remove(&key)),
-                }
-                forward(to_calib, Inbound::Left { slot, user }, &mut stats);
-                expired = true;
-            });
-            if expired && registry.is_empty() {
-                // Everyone left: the next session may start at any time.
-                clock.reset();
-            }
+            state.expire_idle(now);
             // Late subscribers receive the parameter history on this call,
             // and new consumers of corrected gaze get connected.
             ports.params.update_connections().context("params connections")?;
@@ -537,58 +367,16 @@ pub fn run(
         }
     }
     drop(guards);
-    Ok(stats)
+    Ok(*state.stats())
 }
 
-/// What a context sample is checked with during one round.
-struct Guard<'a> {
-    input: &'a InputConfig,
-    clock: &'a mut SessionClock,
-    stats: &'a mut HotStats,
-    now_ns: u64,
-}
-
-/// A context payload: validation, and what the guard needs of it.
-trait ContextSample: Payload {
-    /// The port, for warnings.
-    const STREAM: Stream;
-    /// The data stream, for the session clock.
-    const CODE: StreamCode;
-    /// Session time.
-    fn t(&self) -> f64;
-    /// The id a warning names.
-    fn id(&self) -> &Id;
-}
-
-macro_rules! context_impl {
-    ($($t:ty: $stream:ident, $id:ident;)*) => {$(
-        impl ContextSample for $t {
-            const STREAM: Stream = Stream::$stream;
-            const CODE: StreamCode = StreamCode::$stream;
-            fn t(&self) -> f64 {
-                self.t
-            }
-            fn id(&self) -> &Id {
-                &self.$id
-            }
-        }
-    )*};
-}
-context_impl! {
-    TargetUpdate: Targets, id;
-    SpeechEvent: Speech, id;
-    ActionEvent: Actions, user;
-}
-
-/// Receives up to `limit` samples from `subscriber`, counts the refused ones
-/// (invalid, or out of the session's time bounds) and hands each accepted
-/// one to `handle`; returns how many were received and whether the limit
-/// stopped the drain (samples may be left).
-fn drain<T: ContextSample>(
+/// Receives up to `limit` samples from `subscriber` and hands each to
+/// `handle`; returns how many were received and whether the limit stopped
+/// the drain (samples may be left).
+fn drain<T: ContextSample + Copy>(
     subscriber: &Sub<T>,
     limit: usize,
-    guard: &mut Guard<'_>,
-    mut handle: impl FnMut(T, &mut HotStats),
+    mut handle: impl FnMut(T),
 ) -> anyhow::Result<(usize, bool)> {
     let mut received = 0;
     while received < limit {
@@ -598,32 +386,9 @@ fn drain<T: ContextSample>(
         let payload = *sample;
         drop(sample);
         received += 1;
-        guard.stats.received += 1;
-        let now_ns = guard.now_ns;
-        if let Err(e) = payload.validate() {
-            guard
-                .stats
-                .rejects
-                .invalid(&e, T::STREAM, Some(payload.id()), now_ns);
-            continue;
-        }
-        if let Err(r) = guard.clock.check(T::CODE, payload.t(), now_ns, guard.input) {
-            guard
-                .stats
-                .rejects
-                .refuse(r.reason, T::STREAM, Some(payload.id()), &r, now_ns);
-            continue;
-        }
-        guard.clock.advance(T::CODE, payload.t(), now_ns);
-        handle(payload, guard.stats);
+        handle(payload);
     }
     Ok((received, true))
-}
-
-fn forward(to_calib: &mut rtrb::Producer<Inbound>, message: Inbound, stats: &mut HotStats) {
-    if to_calib.push(message).is_err() {
-        stats.ring_full += 1;
-    }
 }
 
 /// Waits on `waitset` for at most `timeout`, then drains the wake-up events
@@ -663,12 +428,12 @@ pub fn wait_and_drain_fired(
 fn publish(
     ports: &Ports,
     mut out: CorrectedGaze,
-    stats: &mut HotStats,
+    state: &mut HotState<'_>,
     unnotified: &mut u32,
 ) -> anyhow::Result<()> {
     out.publish_ns = monotonic_ns();
     ports.corrected.send_copy(out).context("publish corrected gaze")?;
-    stats.published += 1;
+    state.published();
     *unnotified += 1;
     if *unnotified >= NOTIFY_BATCH {
         notify(ports, unnotified);
@@ -688,87 +453,5 @@ fn notify(ports: &Ports, unnotified: &mut u32) {
     if *unnotified > 0 {
         let _ = ports.corrected_event.notify();
         *unnotified = 0;
-    }
-}
-
-fn answer(
-    request: &ControlRequest,
-    registry: &Registry,
-    slots: &[SlotState],
-    known: &mut KnownParams,
-    to_calib: &mut rtrb::Producer<Inbound>,
-    stats: &mut HotStats,
-) -> ControlResponse {
-    if let Err(e) = request.validate() {
-        stats.rejects.invalid(&e, Stream::Control, None, monotonic_ns());
-        let mut r = ControlResponse::reply(request, Status::InvalidRequest);
-        r.set_message(&e.to_string());
-        return r;
-    }
-    let Ok(op) = request.op() else {
-        return ControlResponse::reply(request, Status::InvalidRequest);
-    };
-    let params_of = |index: u32| slots.get(index as usize).and_then(|s| s.params);
-    match op {
-        ControlOp::ListUsers => {
-            let mut r = ControlResponse::reply(request, Status::Ok);
-            let mut users: Vec<_> = registry.users().collect();
-            users.sort_by_key(|(key, _)| **key);
-            r.total = users.len() as u32;
-            let start = request.offset as usize;
-            let mut next = start;
-            for (key, slot) in users.iter().skip(start) {
-                let p = params_of(slot.index);
-                let model = p
-                    .and_then(|p| ModelCode::from_code(p.model))
-                    .unwrap_or(ModelCode::None);
-                if !r.push_user(Id::from_bytes(**key), model, p.map_or(0, |p| p.sample_count)) {
-                    break;
-                }
-                next += 1;
-            }
-            r.next_offset = if next < users.len() { next as u32 } else { 0 };
-            r
-        }
-        ControlOp::Stats => {
-            let mut r = ControlResponse::reply(request, Status::Ok);
-            r.total = registry.len() as u32;
-            r.received = stats.received;
-            r.rejects = *stats.rejects.counts();
-            r
-        }
-        ControlOp::GetUser => match registry.get(request.user.as_bytes()) {
-            None => ControlResponse::reply(request, Status::UnknownUser),
-            Some(slot) => {
-                let mut r = ControlResponse::reply(request, Status::Ok);
-                let p = params_of(slot.index);
-                r.total = 1;
-                let model = p
-                    .and_then(|p| ModelCode::from_code(p.model))
-                    .unwrap_or(ModelCode::None);
-                r.push_user(request.user, model, p.map_or(0, |p| p.sample_count));
-                r.params = p.unwrap_or(ModelParams::identity(request.user));
-                r
-            }
-        },
-        ControlOp::DeleteUser => {
-            known.remove(request.user.as_bytes());
-            // The user may be stored without being served: always forwarded.
-            forward(to_calib, Inbound::Control(*request), stats);
-            let mut r = ControlResponse::reply(request, Status::Ok);
-            r.set_message("forgotten from memory and the calibration store");
-            r
-        }
-        ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::SetRefitPolicy => {
-            let known = request.user.as_str().map_or(true, str::is_empty)
-                || registry.get(request.user.as_bytes()).is_some();
-            if !known {
-                return ControlResponse::reply(request, Status::UnknownUser);
-            }
-            forward(to_calib, Inbound::Control(*request), stats);
-            let mut r = ControlResponse::reply(request, Status::Ok);
-            r.set_message("applied from the next frame on");
-            r
-        }
     }
 }

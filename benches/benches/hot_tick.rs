@@ -1,0 +1,136 @@
+//! One 30 Hz tick of the service's IPC thread at 64 users, in-process and
+//! without its ports: 64 target updates and 64 gaze frames through
+//! `gazecal_service::hot::HotState` — validation, the input guard, the
+//! registry, the correction, the VFOA among 64 targets and the forwarding to
+//! the calibration thread (its ring drained after each tick). This is the
+//! work the latency bench's relay floor does not do, which every frame of a
+//! tick pays at 64 users (`benches/README.md`, "Why path 1 pays for the whole
+//! tick"). Half the users are calibrated, as in the latency bench's rows.
+//! Sixteen four-person meetings 20 m apart; each person is a target and looks
+//! at the next person of their meeting.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use gazecal_engine::geometry::{head_rotation, target_direction};
+use gazecal_ipc_types::{
+    monotonic_ns, GazeFrame, Id, ModelCode, ModelParams, Payload, TargetKind, TargetOp, TargetUpdate,
+};
+use gazecal_service::hot::{HotState, KnownParams};
+use gazecal_service::messages::{Inbound, Outbound};
+use gazecal_service::ServiceConfig;
+use nalgebra::Point3;
+use std::hint::black_box;
+
+const MEETINGS: usize = 16;
+const USERS: usize = 4 * MEETINGS;
+const HEAD: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+
+fn id(k: usize) -> Id {
+    Id::new(&format!("m{}-p{}", k / 4, k % 4)).unwrap_or(Id::EMPTY)
+}
+
+/// Person `k`'s head, 1.2 m up, at a corner of their meeting's 1.5 × 1.6 m table.
+fn head(k: usize) -> [f64; 3] {
+    let (dx, dz) = [(0.0, 0.0), (1.5, 0.0), (0.0, 1.6), (1.5, 1.6)][k % 4];
+    [20.0 * (k / 4) as f64 + dx, 1.2, dz]
+}
+
+fn update(k: usize, t: f64) -> TargetUpdate {
+    let mut u = TargetUpdate::ZEROED;
+    u.t = t;
+    u.id = id(k);
+    u.kind = TargetKind::Person.code();
+    u.op = TargetOp::Update.code();
+    u.pos = head(k);
+    u
+}
+
+/// Person `k`'s frame at `t`, looking at the next person of the meeting.
+fn frame(k: usize, t: f64, sequence: u64) -> GazeFrame {
+    let other = k / 4 * 4 + (k + 1) % 4;
+    let rotation = head_rotation(HEAD).ok();
+    let gaze = rotation
+        .and_then(|r| target_direction(&Point3::from(head(k)), &r, &Point3::from(head(other))))
+        .map_or([0.0, 0.0], |g| [g.x + 0.02, g.y - 0.01]);
+    GazeFrame {
+        t,
+        source_timestamp_ns: 0,
+        sequence,
+        user: id(k),
+        eye: head(k),
+        head_rot: HEAD,
+        gaze,
+        head: [0.0, 0.0],
+        flags: 0,
+        reserved: 0,
+    }
+}
+
+fn tick(c: &mut Criterion) {
+    let config = ServiceConfig {
+        capacity: USERS,
+        ..ServiceConfig::default()
+    };
+    let (mut to_calib, mut from_hot) = rtrb::RingBuffer::<Inbound>::new(4 * USERS);
+    let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
+    // Built once: a tick only sets times and sequence numbers.
+    let updates: Vec<TargetUpdate> = (0..USERS).map(|k| update(k, 0.0)).collect();
+    let frames: Vec<GazeFrame> = (0..USERS).map(|k| frame(k, 0.0, 0)).collect();
+    let mut sequence = 0u64;
+    let mut n_tick = 0u64;
+    let started = std::time::Instant::now();
+    let mut run_tick = |state: &mut HotState<'_>, from_hot: &mut rtrb::Consumer<Inbound>| {
+        n_tick += 1;
+        let t = n_tick as f64 / 30.0;
+        let now_ns = monotonic_ns();
+        for u in &updates {
+            state.context(TargetUpdate { t, ..*u }, now_ns);
+        }
+        let now = started.elapsed().as_secs_f64();
+        let mut published = 0;
+        for f in &frames {
+            sequence += 1;
+            let f = GazeFrame { t, sequence, ..*f };
+            if let Some(out) = state.frame(f, monotonic_ns(), now) {
+                black_box(out);
+                published += 1;
+            }
+        }
+        let mut joined = Vec::new();
+        while let Ok(message) = from_hot.pop() {
+            if let Inbound::Joined { slot, user } = message {
+                joined.push((slot, user));
+            }
+        }
+        (published, joined)
+    };
+    // The first tick admits everyone; every other user gets a fitted model.
+    let (published, joined) = run_tick(&mut state, &mut from_hot);
+    assert_eq!((published, joined.len()), (USERS, USERS), "every frame is served");
+    for (slot, user) in joined.into_iter().step_by(2) {
+        let mut params = ModelParams::identity(user);
+        params.model = ModelCode::LinGaze.code();
+        params.sample_count = 500;
+        params.generation = 1;
+        params.set_rows([[0.95, 0.0, 0.0, 0.0, 0.03], [0.0, 0.9, 0.0, 0.0, -0.02]]);
+        let _ = state.install(Outbound::Params { slot, params });
+    }
+    let (published, _) = run_tick(&mut state, &mut from_hot);
+    assert_eq!(published, USERS, "every frame of the second tick is served");
+    assert_eq!(state.stats().ring_full, 0);
+
+    let mut group = c.benchmark_group("hot_tick");
+    group.bench_function("64_users", |b| b.iter(|| run_tick(&mut state, &mut from_hot)));
+    group.finish();
+    assert_eq!(
+        state.stats().rejects.counts().iter().sum::<u64>(),
+        0,
+        "no frame or update was refused"
+    );
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3));
+    targets = tick
+}
+criterion_main!(benches);

@@ -1,0 +1,456 @@
+//! What the IPC thread knows and what it does with each inbound sample —
+//! validation and the input guard, user slots, the correction, the VFOA,
+//! and what it forwards to the calibration thread — without its ports: the
+//! loop in [`super::run`] receives, publishes and waits; this decides.
+//!
+//! Kept apart from the ports so that one 30 Hz tick's work can be timed
+//! in-process (`benches/benches/hot_tick.rs`) and reasoned about without
+//! shared memory. Nothing here allocates after [`HotState::new`] (user
+//! slots, the parameter table and the scene are sized there), takes a
+//! lock or waits.
+
+use super::{HotStats, KnownParams};
+use crate::calib::{corrected_frame, to_angles};
+use crate::config::{ServiceConfig, Serving};
+use crate::guard::{check_source_clock, InputConfig, SessionClock, Stream, UserGate};
+use crate::messages::{Inbound, Outbound};
+use crate::registry::{Lookup, Registry};
+use crate::scene::HotScene;
+use gazecal_ipc_types::{
+    monotonic_ns, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id,
+    ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetUpdate, VfoaKind,
+    Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
+};
+
+/// What the IPC thread keeps per slot: the parameters in use, the
+/// generation of the user holding the slot, and the guard's state of that
+/// user (last frame, rate limiter).
+#[derive(Debug, Clone, Copy)]
+struct SlotState {
+    generation: u32,
+    params: Option<ModelParams>,
+    gate: UserGate,
+}
+
+/// A message of the calibration thread, once installed: what to publish.
+#[derive(Debug, Clone, Copy)]
+pub enum Installed {
+    /// New parameters of a served user, for consumers that correct locally.
+    Params(ModelParams),
+    /// A corrected frame of ordered serving.
+    Corrected(CorrectedGaze),
+    /// Nothing (parameters of a user who has left since).
+    Nothing,
+}
+
+/// The IPC thread's state (see the module doc).
+pub struct HotState<'a> {
+    config: &'a ServiceConfig,
+    input: InputConfig,
+    threshold: f64,
+    registry: Registry,
+    slots: Vec<SlotState>,
+    known: KnownParams,
+    scene: HotScene,
+    // Target updates left out of a full scene since the last warning.
+    scene_full: u64,
+    scene_full_warned_ns: u64,
+    clock: SessionClock,
+    stats: HotStats,
+    to_calib: &'a mut rtrb::Producer<Inbound>,
+}
+
+/// A context payload: what the guard needs of it and how it is forwarded.
+pub trait ContextSample: Payload {
+    /// The port, for warnings.
+    const STREAM: Stream;
+    /// The data stream, for the session clock.
+    const CODE: StreamCode;
+    /// Session time.
+    fn t(&self) -> f64;
+    /// The id a warning names.
+    fn id(&self) -> &Id;
+    /// The message that forwards it to the calibration thread.
+    fn inbound(self) -> Inbound;
+    /// The update, if it is one of a target's (applied to the hot scene).
+    fn as_target(&self) -> Option<&TargetUpdate>;
+}
+
+fn target_itself(update: &TargetUpdate) -> Option<&TargetUpdate> {
+    Some(update)
+}
+
+fn no_target<T>(_: &T) -> Option<&TargetUpdate> {
+    None
+}
+
+macro_rules! context_impl {
+    ($($t:ty: $stream:ident, $id:ident, $variant:ident, $as_target:ident;)*) => {$(
+        impl ContextSample for $t {
+            const STREAM: Stream = Stream::$stream;
+            const CODE: StreamCode = StreamCode::$stream;
+            fn t(&self) -> f64 {
+                self.t
+            }
+            fn id(&self) -> &Id {
+                &self.$id
+            }
+            fn inbound(self) -> Inbound {
+                Inbound::$variant(self)
+            }
+            fn as_target(&self) -> Option<&TargetUpdate> {
+                $as_target(self)
+            }
+        }
+    )*};
+}
+context_impl! {
+    TargetUpdate: Targets, id, Target, target_itself;
+    SpeechEvent: Speech, id, Speech, no_target;
+    ActionEvent: Actions, user, Action, no_target;
+}
+
+impl<'a> HotState<'a> {
+    /// Room for `config.capacity` users and `config.max_targets` targets;
+    /// `known` holds the last parameters of users not served now (a
+    /// returning user's first frame is corrected with them); messages for
+    /// the calibration thread go to `to_calib`.
+    pub fn new(
+        config: &'a ServiceConfig,
+        known: KnownParams,
+        to_calib: &'a mut rtrb::Producer<Inbound>,
+    ) -> Self {
+        let slot = SlotState {
+            generation: 0,
+            params: None,
+            gate: UserGate::default(),
+        };
+        HotState {
+            config,
+            input: config.input,
+            threshold: config.vfoa_threshold_deg.to_radians(),
+            registry: Registry::new(config.capacity, config.idle_timeout_s),
+            slots: vec![slot; config.capacity],
+            known,
+            scene: HotScene::with_capacity(config.max_targets),
+            scene_full: 0,
+            scene_full_warned_ns: 0,
+            clock: SessionClock::default(),
+            stats: HotStats::new(config.input.log_interval_s),
+            to_calib,
+        }
+    }
+
+    /// What was received, refused, lost and published so far.
+    pub fn stats(&self) -> &HotStats {
+        &self.stats
+    }
+
+    /// Counts a corrected sample published.
+    pub fn published(&mut self) {
+        self.stats.published += 1;
+    }
+
+    fn forward(&mut self, message: Inbound) {
+        if self.to_calib.push(message).is_err() {
+            self.stats.ring_full += 1;
+        }
+    }
+
+    /// A watermark read from the clock port at `now_ns`: the mark if it is
+    /// valid and within the guard's bounds (to be forwarded with
+    /// [`HotState::forward_mark`] once the streams it covers were drained),
+    /// `None` if refused (counted).
+    pub fn mark(&mut self, mark: Watermark, now_ns: u64) -> Option<Watermark> {
+        self.stats.received += 1;
+        let code = match mark.validate().and_then(|()| mark.stream()) {
+            Ok(code) => code,
+            Err(e) => {
+                self.stats.rejects.invalid(&e, Stream::Clock, None, now_ns);
+                return None;
+            }
+        };
+        let guarded = check_source_clock(mark.source_timestamp_ns, now_ns, &self.input)
+            .and_then(|()| self.clock.check(code, mark.t, now_ns, &self.input));
+        if let Err(r) = guarded {
+            self.stats
+                .rejects
+                .refuse(r.reason, Stream::Clock, None, &r, now_ns);
+            return None;
+        }
+        Some(mark)
+    }
+
+    /// Advances the session clock to an accepted mark and forwards it.
+    pub fn forward_mark(&mut self, mark: Watermark, now_ns: u64) {
+        if let Ok(code) = mark.stream() {
+            self.clock.advance(code, mark.t, now_ns);
+        }
+        self.forward(Inbound::Watermark(mark));
+    }
+
+    /// A context sample read at `now_ns`: validated and guarded (a refused
+    /// one is counted and dropped), applied to the hot scene if it is a
+    /// target update, and forwarded.
+    pub fn context<T: ContextSample + Copy>(&mut self, payload: T, now_ns: u64) {
+        self.stats.received += 1;
+        if let Err(e) = payload.validate() {
+            self.stats
+                .rejects
+                .invalid(&e, T::STREAM, Some(payload.id()), now_ns);
+            return;
+        }
+        if let Err(r) = self.clock.check(T::CODE, payload.t(), now_ns, &self.input) {
+            self.stats
+                .rejects
+                .refuse(r.reason, T::STREAM, Some(payload.id()), &r, now_ns);
+            return;
+        }
+        self.clock.advance(T::CODE, payload.t(), now_ns);
+        if let Some(update) = payload.as_target() {
+            self.apply_target(update, now_ns);
+        }
+        self.forward(payload.inbound());
+    }
+
+    fn apply_target(&mut self, update: &TargetUpdate, now_ns: u64) {
+        if self.scene.apply(update) {
+            return;
+        }
+        self.scene_full += 1;
+        let interval_ns = (self.input.log_interval_s * 1e9) as u64;
+        if self.scene_full_warned_ns == 0 || now_ns.saturating_sub(self.scene_full_warned_ns) >= interval_ns {
+            tracing::warn!(
+                target_id = %update.id,
+                left_out = self.scene_full,
+                max_targets = self.config.max_targets,
+                "the scene is full: target updates are left out of the VFOA until a target is removed (raise max_targets)"
+            );
+            self.scene_full = 0;
+            self.scene_full_warned_ns = now_ns.max(1);
+        }
+    }
+
+    /// A gaze frame received at `receive_ns` (wall time `now` in seconds
+    /// since start, for idle expiry): validated, guarded, its user found or
+    /// admitted, forwarded — and, in immediate serving, corrected: the
+    /// sample to publish. `None` when refused (counted) or in ordered
+    /// serving.
+    pub fn frame(&mut self, frame: GazeFrame, receive_ns: u64, now: f64) -> Option<CorrectedGaze> {
+        self.stats.received += 1;
+        self.stats.frames += 1;
+        if let Err(e) = frame.validate() {
+            self.stats
+                .rejects
+                .invalid(&e, Stream::Gaze, Some(&frame.user), receive_ns);
+            return None;
+        }
+        let input = &self.input;
+        let guarded = check_source_clock(frame.source_timestamp_ns, receive_ns, input)
+            .and_then(|()| self.clock.check(StreamCode::Gaze, frame.t, receive_ns, input));
+        if let Err(r) = guarded {
+            self.stats
+                .rejects
+                .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
+            return None;
+        }
+        let slot = match self.registry.lookup(frame.user.as_bytes(), now) {
+            Lookup::Known(slot) => {
+                let gate = &self.slots[slot.index as usize].gate;
+                if let Err(r) = gate.check(frame.t, frame.sequence, input) {
+                    self.stats
+                        .rejects
+                        .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
+                    return None;
+                }
+                slot
+            }
+            Lookup::Joined(slot) => {
+                self.slots[slot.index as usize] = SlotState {
+                    generation: slot.generation,
+                    params: self.known.get(frame.user.as_bytes()).copied(),
+                    gate: UserGate::default(),
+                };
+                tracing::info!(user = %frame.user, slot = slot.index, "user joined");
+                self.forward(Inbound::Joined {
+                    slot,
+                    user: frame.user,
+                });
+                slot
+            }
+            Lookup::Refused => {
+                let detail = "every slot is taken";
+                self.stats.rejects.refuse(
+                    RejectReason::OverCapacity,
+                    Stream::Gaze,
+                    Some(&frame.user),
+                    &detail,
+                    receive_ns,
+                );
+                return None;
+            }
+        };
+        let state = &mut self.slots[slot.index as usize];
+        state.gate.admit(frame.t, frame.sequence, &self.input);
+        let params = state.params;
+        self.clock.advance(StreamCode::Gaze, frame.t, receive_ns);
+        let out = (self.config.serving == Serving::Immediate).then(|| {
+            let corrected = params.map(|p| p.apply(frame.gaze, frame.head));
+            let gaze = to_angles(corrected.unwrap_or(frame.gaze));
+            let mut out = corrected_frame(&frame, gaze, receive_ns);
+            match self.scene.vfoa(&frame, gaze, self.threshold) {
+                Some(target) => {
+                    out.vfoa_kind = VfoaKind::Target.code();
+                    out.vfoa_target = target;
+                }
+                None => out.vfoa_kind = VfoaKind::Aversion.code(),
+            }
+            if let Some(p) = params {
+                out.model = p.model;
+                out.sample_count = p.sample_count;
+                out.params_generation = p.generation;
+                out.flags |= CORRECTED_FLAG_CALIBRATED;
+            }
+            if frame.is_blink() {
+                out.flags |= CORRECTED_FLAG_BLINK;
+            }
+            out
+        });
+        self.forward(Inbound::Frame {
+            frame,
+            slot,
+            receive_ns,
+        });
+        out
+    }
+
+    /// A message of the calibration thread: new parameters are installed
+    /// for the user's next frame (unless the slot changed hands since);
+    /// returns what to publish.
+    pub fn install(&mut self, message: Outbound) -> Installed {
+        match message {
+            Outbound::Params { slot, params } => {
+                let state = &mut self.slots[slot.index as usize];
+                if state.generation != slot.generation {
+                    return Installed::Nothing;
+                }
+                // Model `None`: the user is uncalibrated again (reset, deleted).
+                state.params = (params.model != ModelCode::None.code()).then_some(params);
+                Installed::Params(params)
+            }
+            Outbound::Corrected(c) => Installed::Corrected(c),
+        }
+    }
+
+    /// Expires the users idle for longer than the configured timeout at
+    /// wall time `now` (their parameters are kept for their return) and,
+    /// once everyone has left, resets the session clock.
+    pub fn expire_idle(&mut self, now: f64) {
+        let HotState {
+            registry,
+            slots,
+            known,
+            to_calib,
+            stats,
+            ..
+        } = self;
+        let mut any = false;
+        registry.expire(now, |slot, key| {
+            let user = Id::from_bytes(key);
+            tracing::info!(user = %user, "user expired");
+            match slots[slot.index as usize].params.take() {
+                Some(params) => drop(known.insert(key, params)),
+                None => drop(known.remove(&key)),
+            }
+            if to_calib.push(Inbound::Left { slot, user }).is_err() {
+                stats.ring_full += 1;
+            }
+            any = true;
+        });
+        if any && self.registry.is_empty() {
+            // Everyone left: the next session may start at any time.
+            self.clock.reset();
+        }
+    }
+
+    /// Answers a control request (counted as received); requests that
+    /// change calibration state are forwarded to the calibration thread.
+    pub fn answer(&mut self, request: &ControlRequest) -> ControlResponse {
+        self.stats.received += 1;
+        if let Err(e) = request.validate() {
+            self.stats
+                .rejects
+                .invalid(&e, Stream::Control, None, monotonic_ns());
+            let mut r = ControlResponse::reply(request, Status::InvalidRequest);
+            r.set_message(&e.to_string());
+            return r;
+        }
+        let Ok(op) = request.op() else {
+            return ControlResponse::reply(request, Status::InvalidRequest);
+        };
+        let slots = &self.slots;
+        let params_of = |index: u32| slots.get(index as usize).and_then(|s| s.params);
+        match op {
+            ControlOp::ListUsers => {
+                let mut r = ControlResponse::reply(request, Status::Ok);
+                let mut users: Vec<_> = self.registry.users().collect();
+                users.sort_by_key(|(key, _)| **key);
+                r.total = users.len() as u32;
+                let start = request.offset as usize;
+                let mut next = start;
+                for (key, slot) in users.iter().skip(start) {
+                    let p = params_of(slot.index);
+                    let model = p
+                        .and_then(|p| ModelCode::from_code(p.model))
+                        .unwrap_or(ModelCode::None);
+                    if !r.push_user(Id::from_bytes(**key), model, p.map_or(0, |p| p.sample_count)) {
+                        break;
+                    }
+                    next += 1;
+                }
+                r.next_offset = if next < users.len() { next as u32 } else { 0 };
+                r
+            }
+            ControlOp::Stats => {
+                let mut r = ControlResponse::reply(request, Status::Ok);
+                r.total = self.registry.len() as u32;
+                r.received = self.stats.received;
+                r.rejects = *self.stats.rejects.counts();
+                r
+            }
+            ControlOp::GetUser => match self.registry.get(request.user.as_bytes()) {
+                None => ControlResponse::reply(request, Status::UnknownUser),
+                Some(slot) => {
+                    let mut r = ControlResponse::reply(request, Status::Ok);
+                    let p = params_of(slot.index);
+                    r.total = 1;
+                    let model = p
+                        .and_then(|p| ModelCode::from_code(p.model))
+                        .unwrap_or(ModelCode::None);
+                    r.push_user(request.user, model, p.map_or(0, |p| p.sample_count));
+                    r.params = p.unwrap_or(ModelParams::identity(request.user));
+                    r
+                }
+            },
+            ControlOp::DeleteUser => {
+                self.known.remove(request.user.as_bytes());
+                // The user may be stored without being served: always forwarded.
+                self.forward(Inbound::Control(*request));
+                let mut r = ControlResponse::reply(request, Status::Ok);
+                r.set_message("forgotten from memory and the calibration store");
+                r
+            }
+            ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::SetRefitPolicy => {
+                let known = request.user.as_str().map_or(true, str::is_empty)
+                    || self.registry.get(request.user.as_bytes()).is_some();
+                if !known {
+                    return ControlResponse::reply(request, Status::UnknownUser);
+                }
+                self.forward(Inbound::Control(*request));
+                let mut r = ControlResponse::reply(request, Status::Ok);
+                r.set_message("applied from the next frame on");
+                r
+            }
+        }
+    }
+}
