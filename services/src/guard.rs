@@ -362,9 +362,45 @@ impl UserGate {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rejects {
     counts: [u64; REJECT_SLOTS],
-    since_warning: [u64; REJECT_SLOTS],
-    warned_at_ns: [Option<u64>; REJECT_SLOTS],
+    warnings: [WarnEvery; REJECT_SLOTS],
+}
+
+/// At most one warning per interval about one kind of event, carrying the
+/// number of such events since the previous warning: so a flood of them
+/// costs a counter, not a log line each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WarnEvery {
     interval_ns: u64,
+    since_warning: u64,
+    warned_at_ns: Option<u64>,
+}
+
+impl WarnEvery {
+    /// Nothing noted yet; warnings at most every `interval_s`.
+    pub fn new(interval_s: f64) -> Self {
+        WarnEvery {
+            interval_ns: (interval_s * NS) as u64,
+            since_warning: 0,
+            warned_at_ns: None,
+        }
+    }
+
+    /// Notes one event at `now_ns`. When a warning is due (the first event,
+    /// or the interval has passed since the last warning) returns the
+    /// number of events since that warning, this one included; the caller
+    /// then warns.
+    pub fn note(&mut self, now_ns: u64) -> Option<u64> {
+        self.since_warning += 1;
+        let due = match self.warned_at_ns {
+            None => true,
+            Some(at) => now_ns.saturating_sub(at) >= self.interval_ns,
+        };
+        if !due {
+            return None;
+        }
+        self.warned_at_ns = Some(now_ns);
+        Some(std::mem::take(&mut self.since_warning))
+    }
 }
 
 impl Rejects {
@@ -372,9 +408,7 @@ impl Rejects {
     pub fn new(log_interval_s: f64) -> Self {
         Rejects {
             counts: [0; REJECT_SLOTS],
-            since_warning: [0; REJECT_SLOTS],
-            warned_at_ns: [None; REJECT_SLOTS],
-            interval_ns: (log_interval_s * NS) as u64,
+            warnings: [WarnEvery::new(log_interval_s); REJECT_SLOTS],
         }
     }
 
@@ -402,17 +436,9 @@ impl Rejects {
     ) -> bool {
         let i = reason.index();
         self.counts[i] += 1;
-        self.since_warning[i] += 1;
-        let due = match self.warned_at_ns[i] {
-            None => true,
-            Some(at) => now_ns.saturating_sub(at) >= self.interval_ns,
-        };
-        if !due {
+        let Some(refused) = self.warnings[i].note(now_ns) else {
             return false;
-        }
-        let refused = self.since_warning[i];
-        self.since_warning[i] = 0;
-        self.warned_at_ns[i] = Some(now_ns);
+        };
         match id {
             Some(id) => tracing::warn!(
                 reason = reason.name(),
@@ -579,6 +605,22 @@ mod tests {
     }
 
     #[test]
+    fn a_warning_is_due_once_per_interval_and_carries_the_count_since_the_last() {
+        let mut w = WarnEvery::new(1.0);
+        assert_eq!(w.note(5 * S), Some(1), "the first event warns");
+        for k in 1..100 {
+            assert_eq!(w.note(5 * S + k), None);
+        }
+        assert_eq!(w.note(6 * S - 1), None, "not yet an interval");
+        assert_eq!(
+            w.note(6 * S),
+            Some(101),
+            "the 100 since the warning, and this one"
+        );
+        assert_eq!(w.note(6 * S + 1), None);
+    }
+
+    #[test]
     fn counts_and_rate_limited_warnings() {
         let mut r = Rejects::new(1.0);
         let id = Id::new("p1").unwrap();
@@ -596,7 +638,7 @@ mod tests {
         // another reason has its own budget
         assert!(r.refuse(RejectReason::BadId, Stream::Targets, None, &detail, 5 * S + 1));
         assert!(r.refuse(RejectReason::Duplicate, Stream::Gaze, None, &detail, 6 * S));
-        assert_eq!(r.since_warning[RejectReason::Duplicate.index()], 0);
+        assert_eq!(r.warnings[RejectReason::Duplicate.index()].since_warning, 0);
         assert_eq!(r.count(RejectReason::Duplicate), 101);
         assert_eq!(r.count(RejectReason::BadId), 1);
         assert_eq!(r.counts().iter().sum::<u64>(), 102);

@@ -253,11 +253,9 @@ pub fn run(
         // as older than its stream's latest time.
         if n_marks == 0 {
             while n_marks < MARKS_PER_ROUND {
-                let Some(sample) = ports.clock.receive().context("clock")? else {
+                let Some(mark) = receive_copy(&ports.clock, "clock")? else {
                     break;
                 };
-                let mark = *sample;
-                drop(sample);
                 work += 1;
                 if let Some(mark) = state.mark(mark, now_ns) {
                     marks[n_marks] = mark;
@@ -276,11 +274,9 @@ pub fn run(
 
         let mut frames_read = 0;
         while frames_read < limit {
-            let Some(sample) = ports.gaze.receive().context("gaze")? else {
+            let Some(frame) = receive_copy(&ports.gaze, "gaze")? else {
                 break;
             };
-            let frame = *sample;
-            drop(sample);
             frames_read += 1;
             if let Some(out) = state.frame(frame, monotonic_ns(), now) {
                 publish(&ports, out, &mut state, &mut unnotified)?;
@@ -380,15 +376,22 @@ fn drain<T: ContextSample + Copy>(
 ) -> anyhow::Result<(usize, bool)> {
     let mut received = 0;
     while received < limit {
-        let Some(sample) = subscriber.receive().context(T::STREAM.name())? else {
+        let Some(payload) = receive_copy(subscriber, T::STREAM.name())? else {
             return Ok((received, false));
         };
-        let payload = *sample;
-        drop(sample);
         received += 1;
         handle(payload);
     }
     Ok((received, true))
+}
+
+/// The next sample of `subscriber`, copied out so that its shared-memory
+/// chunk is released at once (`port` names the port in an error).
+fn receive_copy<T: core::fmt::Debug + ZeroCopySend + Copy>(
+    subscriber: &Sub<T>,
+    port: &'static str,
+) -> anyhow::Result<Option<T>> {
+    Ok(subscriber.receive().context(port)?.map(|sample| *sample))
 }
 
 /// Waits on `waitset` for at most `timeout`, then drains the wake-up events

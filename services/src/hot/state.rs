@@ -12,7 +12,7 @@
 use super::{HotStats, KnownParams};
 use crate::calib::{corrected_frame, to_angles};
 use crate::config::{ServiceConfig, Serving};
-use crate::guard::{check_source_clock, InputConfig, SessionClock, Stream, UserGate};
+use crate::guard::{check_source_clock, SessionClock, Stream, UserGate, WarnEvery};
 use crate::messages::{Inbound, Outbound};
 use crate::registry::{Lookup, Registry};
 use crate::scene::HotScene;
@@ -46,15 +46,14 @@ pub enum Installed {
 /// The IPC thread's state (see the module doc).
 pub struct HotState<'a> {
     config: &'a ServiceConfig,
-    input: InputConfig,
+    /// The VFOA threshold in radians.
     threshold: f64,
     registry: Registry,
     slots: Vec<SlotState>,
     known: KnownParams,
     scene: HotScene,
-    // Target updates left out of a full scene since the last warning.
-    scene_full: u64,
-    scene_full_warned_ns: u64,
+    /// Target updates left out of a full scene.
+    scene_full: WarnEvery,
     clock: SessionClock,
     stats: HotStats,
     to_calib: &'a mut rtrb::Producer<Inbound>,
@@ -127,14 +126,12 @@ impl<'a> HotState<'a> {
         };
         HotState {
             config,
-            input: config.input,
             threshold: config.vfoa_threshold_deg.to_radians(),
             registry: Registry::new(config.capacity, config.idle_timeout_s),
             slots: vec![slot; config.capacity],
             known,
             scene: HotScene::with_capacity(config.max_targets),
-            scene_full: 0,
-            scene_full_warned_ns: 0,
+            scene_full: WarnEvery::new(config.input.log_interval_s),
             clock: SessionClock::default(),
             stats: HotStats::new(config.input.log_interval_s),
             to_calib,
@@ -170,8 +167,9 @@ impl<'a> HotState<'a> {
                 return None;
             }
         };
-        let guarded = check_source_clock(mark.source_timestamp_ns, now_ns, &self.input)
-            .and_then(|()| self.clock.check(code, mark.t, now_ns, &self.input));
+        let input = &self.config.input;
+        let guarded = check_source_clock(mark.source_timestamp_ns, now_ns, input)
+            .and_then(|()| self.clock.check(code, mark.t, now_ns, input));
         if let Err(r) = guarded {
             self.stats
                 .rejects
@@ -200,7 +198,7 @@ impl<'a> HotState<'a> {
                 .invalid(&e, T::STREAM, Some(payload.id()), now_ns);
             return;
         }
-        if let Err(r) = self.clock.check(T::CODE, payload.t(), now_ns, &self.input) {
+        if let Err(r) = self.clock.check(T::CODE, payload.t(), now_ns, &self.config.input) {
             self.stats
                 .rejects
                 .refuse(r.reason, T::STREAM, Some(payload.id()), &r, now_ns);
@@ -217,17 +215,13 @@ impl<'a> HotState<'a> {
         if self.scene.apply(update) {
             return;
         }
-        self.scene_full += 1;
-        let interval_ns = (self.input.log_interval_s * 1e9) as u64;
-        if self.scene_full_warned_ns == 0 || now_ns.saturating_sub(self.scene_full_warned_ns) >= interval_ns {
+        if let Some(left_out) = self.scene_full.note(now_ns) {
             tracing::warn!(
                 target_id = %update.id,
-                left_out = self.scene_full,
+                left_out,
                 max_targets = self.config.max_targets,
                 "the scene is full: target updates are left out of the VFOA until a target is removed (raise max_targets)"
             );
-            self.scene_full = 0;
-            self.scene_full_warned_ns = now_ns.max(1);
         }
     }
 
@@ -245,7 +239,8 @@ impl<'a> HotState<'a> {
                 .invalid(&e, Stream::Gaze, Some(&frame.user), receive_ns);
             return None;
         }
-        let input = &self.input;
+        let config = self.config;
+        let input = &config.input;
         let guarded = check_source_clock(frame.source_timestamp_ns, receive_ns, input)
             .and_then(|()| self.clock.check(StreamCode::Gaze, frame.t, receive_ns, input));
         if let Err(r) = guarded {
@@ -291,10 +286,10 @@ impl<'a> HotState<'a> {
             }
         };
         let state = &mut self.slots[slot.index as usize];
-        state.gate.admit(frame.t, frame.sequence, &self.input);
+        state.gate.admit(frame.t, frame.sequence, input);
         let params = state.params;
         self.clock.advance(StreamCode::Gaze, frame.t, receive_ns);
-        let out = (self.config.serving == Serving::Immediate).then(|| {
+        let out = (config.serving == Serving::Immediate).then(|| {
             let corrected = params.map(|p| p.apply(frame.gaze, frame.head));
             let gaze = to_angles(corrected.unwrap_or(frame.gaze));
             let mut out = corrected_frame(&frame, gaze, receive_ns);
