@@ -1,13 +1,16 @@
 //! The VFOA of one frame among 64 targets, as the service's hot path needs it
 //! for every frame: `definition` converts every target to HCS angles and
 //! takes `estimate_vfoa` (`nearest_target_by_definition`, what the hot path did before), `screened` is
-//! `nearest_target` (a cosine screen, exact distances for the best and
-//! near-ties only). Both return the same target; the bench checks it.
+//! `TargetPositions::nearest` (a cosine screen over positions stored by
+//! coordinate; exact distances only for near-ties or a target near the
+//! threshold). Both return the same target; the bench checks it.
 //! 16 four-person meetings 20 m apart, as in the `latency` bench's 64 users.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gazecal_engine::geometry::{angles, target_direction};
-use gazecal_engine::vfoa::{nearest_target, nearest_target_by_definition, DEFAULT_VFOA_THRESHOLD};
+use gazecal_engine::vfoa::{
+    nearest_target_by_definition, TargetPositions, VfoaThreshold, DEFAULT_VFOA_THRESHOLD,
+};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use std::hint::black_box;
 
@@ -44,7 +47,12 @@ fn vfoa(c: &mut Criterion) {
         )
     };
     let expected = by_definition(gaze, &positions, &mut views);
-    let screened = nearest_target(gaze, &eye, &rot, &positions, |k| k == 0, DEFAULT_VFOA_THRESHOLD);
+    let mut stored = TargetPositions::with_capacity(positions.len());
+    for p in &positions {
+        stored.push(p);
+    }
+    let tau = VfoaThreshold::new(DEFAULT_VFOA_THRESHOLD);
+    let screened = stored.nearest(gaze, &eye, &rot, Some(0), &tau);
     assert_eq!(expected, Some(3));
     assert_eq!(screened, expected, "the screened VFOA must equal the definition");
 
@@ -53,16 +61,7 @@ fn vfoa(c: &mut Criterion) {
         b.iter(|| by_definition(black_box(gaze), black_box(&positions), &mut views))
     });
     group.bench_function("screened", |b| {
-        b.iter(|| {
-            nearest_target(
-                black_box(gaze),
-                &eye,
-                &rot,
-                black_box(&positions),
-                |k| k == 0,
-                DEFAULT_VFOA_THRESHOLD,
-            )
-        })
+        b.iter(|| black_box(&mut stored).nearest(black_box(gaze), &eye, &rot, Some(0), &tau))
     });
     group.finish();
 }

@@ -10,7 +10,7 @@
 //! default, sized at start).
 
 use gazecal_engine::geometry::head_rotation;
-use gazecal_engine::vfoa::nearest_target;
+use gazecal_engine::vfoa::{TargetPositions, VfoaThreshold};
 use gazecal_engine::Angles;
 use gazecal_ipc_types::{GazeFrame, Id, TargetOp, TargetUpdate};
 use nalgebra::Point3;
@@ -25,7 +25,7 @@ pub struct HotScene {
     capacity: usize,
     fingerprints: Vec<u64>,
     ids: Vec<Id>,
-    positions: Vec<Point3<f64>>,
+    positions: TargetPositions,
 }
 
 impl Default for HotScene {
@@ -56,7 +56,7 @@ impl HotScene {
             capacity,
             fingerprints: Vec::with_capacity(capacity),
             ids: Vec::with_capacity(capacity),
-            positions: Vec::with_capacity(capacity),
+            positions: TargetPositions::with_capacity(capacity),
         }
     }
 
@@ -71,11 +71,13 @@ impl HotScene {
                 self.ids.swap_remove(i);
                 self.positions.swap_remove(i);
             }
-            (Ok(TargetOp::Update), Some(i)) => self.positions[i] = Point3::from(update.pos),
+            (Ok(TargetOp::Update), Some(i)) => {
+                self.positions.set(i, &Point3::from(update.pos));
+            }
             (Ok(TargetOp::Update), None) if self.ids.len() < self.capacity => {
                 self.fingerprints.push(key);
                 self.ids.push(update.id);
-                self.positions.push(Point3::from(update.pos));
+                self.positions.push(&Point3::from(update.pos));
             }
             (Ok(TargetOp::Update), None) => return false,
             _ => {}
@@ -86,13 +88,14 @@ impl HotScene {
     /// The VFOA of `gaze` for the user of `frame` (who is never their own
     /// target): the nearest target's id, `None` for aversion — exactly the
     /// engine's `estimate_vfoa` over every target's direction, computed
-    /// without converting every target to angles (see `nearest_target`).
-    pub fn vfoa(&self, frame: &GazeFrame, gaze: Angles, threshold: f64) -> Option<Id> {
+    /// without converting every target to angles (see
+    /// `TargetPositions::nearest`).
+    pub fn vfoa(&mut self, frame: &GazeFrame, gaze: Angles, threshold: &VfoaThreshold) -> Option<Id> {
         let rotation = head_rotation(frame.head_rot).ok()?;
         let eye = Point3::from(frame.eye);
         let own = self.index_of(fingerprint(&frame.user), &frame.user);
-        let skip = |k: usize| Some(k) == own;
-        nearest_target(gaze, &eye, &rotation, &self.positions, skip, threshold).map(|k| self.ids[k])
+        let nearest = self.positions.nearest(gaze, &eye, &rotation, own, threshold)?;
+        self.ids.get(nearest).copied()
     }
 
     /// Where the target `id` (with fingerprint `key`) is kept.
@@ -165,7 +168,8 @@ mod tests {
                 }
             }
             prop_assert_eq!(&scene.ids, &reference.iter().map(|(i, _)| *i).collect::<Vec<_>>());
-            prop_assert_eq!(&scene.positions, &reference.iter().map(|(_, p)| *p).collect::<Vec<_>>());
+            let stored: Vec<_> = (0..scene.positions.len()).filter_map(|k| scene.positions.get(k)).collect();
+            prop_assert_eq!(stored, reference.iter().map(|(_, p)| *p).collect::<Vec<_>>());
             prop_assert!(scene.fingerprints.iter().zip(&scene.ids).all(|(&k, i)| k == fingerprint(i)));
 
             let mut frame = GazeFrame::ZEROED;
@@ -184,7 +188,7 @@ mod tests {
             let own = |k: usize| reference[k].0 == frame.user;
             let expected = nearest_target_by_definition(gaze, &eye, &rotation, &positions, own, threshold, &mut Vec::new())
                 .map(|k| reference[k].0);
-            prop_assert_eq!(scene.vfoa(&frame, gaze, threshold), expected);
+            prop_assert_eq!(scene.vfoa(&frame, gaze, &VfoaThreshold::new(threshold)), expected);
         }
     }
 }

@@ -16,6 +16,7 @@ use crate::guard::{check_source_clock, SessionClock, Stream, UserGate, WarnEvery
 use crate::messages::{Inbound, Outbound};
 use crate::registry::{Lookup, Registry};
 use crate::scene::HotScene;
+use gazecal_engine::vfoa::VfoaThreshold;
 use gazecal_ipc_types::{
     monotonic_ns, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id,
     ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetUpdate, VfoaKind,
@@ -46,8 +47,8 @@ pub enum Installed {
 /// The IPC thread's state (see the module doc).
 pub struct HotState<'a> {
     config: &'a ServiceConfig,
-    /// The VFOA threshold in radians.
-    threshold: f64,
+    /// The VFOA threshold.
+    threshold: VfoaThreshold,
     registry: Registry,
     slots: Vec<SlotState>,
     known: KnownParams,
@@ -126,7 +127,7 @@ impl<'a> HotState<'a> {
         };
         HotState {
             config,
-            threshold: config.vfoa_threshold_deg.to_radians(),
+            threshold: VfoaThreshold::new(config.vfoa_threshold_deg.to_radians()),
             registry: Registry::new(config.capacity, config.idle_timeout_s),
             slots: vec![slot; config.capacity],
             known,
@@ -293,7 +294,7 @@ impl<'a> HotState<'a> {
             let corrected = params.map(|p| p.apply(frame.gaze, frame.head));
             let gaze = to_angles(corrected.unwrap_or(frame.gaze));
             let mut out = corrected_frame(&frame, gaze, receive_ns);
-            match self.scene.vfoa(&frame, gaze, self.threshold) {
+            match self.scene.vfoa(&frame, gaze, &self.threshold) {
                 Some(target) => {
                     out.vfoa_kind = VfoaKind::Target.code();
                     out.vfoa_target = target;
