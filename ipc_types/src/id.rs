@@ -106,6 +106,20 @@ impl Id {
     /// The id as a string: the bytes before the first NUL, which must be UTF-8 without control
     /// characters and followed by NULs only. The empty id gives `Ok("")`.
     pub fn as_str(&self) -> Result<&str, IdError> {
+        // Every id the service receives is checked, several per frame: the
+        // common case (printable ASCII) is told apart in one pass over the
+        // bytes, the rest takes the general path.
+        if let Some(len) = printable_ascii_len(&self.bytes) {
+            if let Ok(s) = core::str::from_utf8(&self.bytes[..len]) {
+                return Ok(s);
+            }
+        }
+        self.as_str_checked_by_char()
+    }
+
+    /// [`Id::as_str`] without its ASCII shortcut: every byte checked as
+    /// UTF-8, every character for control characters.
+    fn as_str_checked_by_char(&self) -> Result<&str, IdError> {
         let len = self.len();
         if self.bytes[len..].iter().any(|&c| c != 0) {
             return Err(IdError::InteriorNul { at: len });
@@ -124,6 +138,48 @@ impl Id {
             s => Ok(s),
         }
     }
+}
+
+/// The length of `bytes` if they are printable ASCII (0x20–0x7E) followed
+/// by NULs only — a well-formed id without control characters — else
+/// `None` (which says nothing: the general check decides). Eight bytes at a
+/// time: for each byte, whether it is non-zero and whether it is printable,
+/// as its word's bit 7 (no carry crosses a byte: every sum stays below 0x100).
+fn printable_ascii_len(bytes: &[u8; ID_LEN]) -> Option<usize> {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    const HIGH: u64 = 0x8080_8080_8080_8080;
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let mut len = 0;
+    // Whether a NUL was seen (every later byte must be one).
+    let mut ended = false;
+    for chunk in bytes.chunks_exact(8) {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(chunk);
+        let w = u64::from_le_bytes(word);
+        let low = w & LOW7;
+        let nonzero = ((low + LOW7) | w) & HIGH;
+        // At least 0x20 (0x20 + 0x60 reaches bit 7), not 0x7f (0x7f + 1
+        // does), below 0x80 (bit 7 clear).
+        let printable = (low + 0x60 * ONES) & !(low + ONES) & !w & HIGH;
+        if nonzero != printable {
+            return None;
+        }
+        if ended {
+            if nonzero != 0 {
+                return None;
+            }
+            continue;
+        }
+        // 0xff in each non-zero byte: they must be the word's first bytes.
+        let full = (nonzero >> 7) * 0xff;
+        if full & full.wrapping_add(1) != 0 {
+            return None;
+        }
+        let n = full.trailing_ones() as usize / 8;
+        len += n;
+        ended = n < 8;
+    }
+    Some(len)
 }
 
 /// Refuses a string with a control character (Unicode category Cc: C0, DEL, C1).
@@ -179,5 +235,54 @@ impl PartialEq<str> for Id {
 impl PartialEq<&str> for Id {
     fn eq(&self, other: &&str) -> bool {
         self.as_str() == Ok(*other)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Bytes an id is made of, and some it must not contain: printable
+    /// ASCII, NUL, controls (C0, DEL), and parts of multi-byte UTF-8 (é,
+    /// a C1 control, a stray continuation byte).
+    fn byte() -> impl Strategy<Value = u8> {
+        prop_oneof![
+            4 => 0x20..0x7fu8,
+            2 => Just(0u8),
+            1 => prop_oneof![Just(b'\n'), Just(0x1f), Just(0x7f)],
+            1 => prop_oneof![Just(0xc3), Just(0xa9), Just(0xc2), Just(0x85), Just(0x80), Just(0xff)],
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(5000))]
+
+        /// The ASCII shortcut never changes the answer, error included.
+        #[test]
+        fn as_str_is_the_check_by_character(head in proptest::collection::vec(byte(), 0..=ID_LEN)) {
+            // NUL-padded, as `Id::new` writes them; NULs within `head` test
+            // bytes after a NUL.
+            let mut bytes = [0u8; ID_LEN];
+            bytes[..head.len()].copy_from_slice(&head);
+            let id = Id::from_bytes(bytes);
+            prop_assert_eq!(id.as_str(), id.as_str_checked_by_char());
+        }
+    }
+
+    #[test]
+    fn the_ascii_shortcut_takes_printable_ids_only() {
+        let mut bytes = [0u8; ID_LEN];
+        assert_eq!(printable_ascii_len(&bytes), Some(0));
+        bytes[..3].copy_from_slice(b"p-1");
+        assert_eq!(printable_ascii_len(&bytes), Some(3));
+        bytes.fill(b'~');
+        assert_eq!(printable_ascii_len(&bytes), Some(ID_LEN));
+        bytes[5] = 0;
+        assert_eq!(printable_ascii_len(&bytes), None, "a byte after a NUL");
+        bytes[5] = 0x7f;
+        assert_eq!(printable_ascii_len(&bytes), None, "DEL");
+        bytes[5] = 0xc3;
+        assert_eq!(printable_ascii_len(&bytes), None, "not ASCII");
     }
 }
