@@ -6,8 +6,14 @@
 //! work the latency bench's relay floor does not do, which every frame of a
 //! tick pays at 64 users (`benches/README.md`, "Why path 1 pays for the whole
 //! tick"). Half the users are calibrated, as in the latency bench's rows.
-//! Sixteen four-person meetings 20 m apart; each person is a target and looks
-//! at the next person of their meeting.
+//! Sixteen four-person meetings 20 m apart along x; each person is a target
+//! and looks at the next person of their meeting. Two scenes:
+//! `64_users`, each meeting's table 1 cm higher than the one before, and
+//! `64_users_collinear`, every table at the same height, so that half the
+//! viewers (those looking along x) see the same seats of every later
+//! meeting exactly behind the person they look at: exact ties, which the
+//! VFOA settles by exact distances (the costly case; the `latency` bench's
+//! moving heads make it rare).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gazecal_engine::geometry::{head_rotation, target_direction};
@@ -28,35 +34,37 @@ fn id(k: usize) -> Id {
     Id::new(&format!("m{}-p{}", k / 4, k % 4)).unwrap_or(Id::EMPTY)
 }
 
-/// Person `k`'s head, 1.2 m up, at a corner of their meeting's 1.5 × 1.6 m table.
-fn head(k: usize) -> [f64; 3] {
+/// Person `k`'s head, 1.2 m up plus `lift` per meeting, at a corner of
+/// their meeting's 1.5 × 1.6 m table.
+fn head(k: usize, lift: f64) -> [f64; 3] {
     let (dx, dz) = [(0.0, 0.0), (1.5, 0.0), (0.0, 1.6), (1.5, 1.6)][k % 4];
-    [20.0 * (k / 4) as f64 + dx, 1.2, dz]
+    let meeting = (k / 4) as f64;
+    [20.0 * meeting + dx, 1.2 + lift * meeting, dz]
 }
 
-fn update(k: usize, t: f64) -> TargetUpdate {
+fn update(k: usize, t: f64, lift: f64) -> TargetUpdate {
     let mut u = TargetUpdate::ZEROED;
     u.t = t;
     u.id = id(k);
     u.kind = TargetKind::Person.code();
     u.op = TargetOp::Update.code();
-    u.pos = head(k);
+    u.pos = head(k, lift);
     u
 }
 
 /// Person `k`'s frame at `t`, looking at the next person of the meeting.
-fn frame(k: usize, t: f64, sequence: u64) -> GazeFrame {
+fn frame(k: usize, t: f64, sequence: u64, lift: f64) -> GazeFrame {
     let other = k / 4 * 4 + (k + 1) % 4;
     let rotation = head_rotation(HEAD).ok();
     let gaze = rotation
-        .and_then(|r| target_direction(&Point3::from(head(k)), &r, &Point3::from(head(other))))
+        .and_then(|r| target_direction(&Point3::from(head(k, lift)), &r, &Point3::from(head(other, lift))))
         .map_or([0.0, 0.0], |g| [g.x + 0.02, g.y - 0.01]);
     GazeFrame {
         t,
         source_timestamp_ns: 0,
         sequence,
         user: id(k),
-        eye: head(k),
+        eye: head(k, lift),
         head_rot: HEAD,
         gaze,
         head: [0.0, 0.0],
@@ -66,6 +74,19 @@ fn frame(k: usize, t: f64, sequence: u64) -> GazeFrame {
 }
 
 fn tick(c: &mut Criterion) {
+    let mut group = c.benchmark_group("hot_tick");
+    tick_in(&mut group, "64_users", 0.01);
+    tick_in(&mut group, "64_users_collinear", 0.0);
+    group.finish();
+}
+
+/// Benchmarks a tick as `name` in the scene whose tables rise by `lift`
+/// metres per meeting.
+fn tick_in(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    lift: f64,
+) {
     let config = ServiceConfig {
         capacity: USERS,
         ..ServiceConfig::default()
@@ -73,8 +94,8 @@ fn tick(c: &mut Criterion) {
     let (mut to_calib, mut from_hot) = rtrb::RingBuffer::<Inbound>::new(4 * USERS);
     let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
     // Built once: a tick only sets times and sequence numbers.
-    let updates: Vec<TargetUpdate> = (0..USERS).map(|k| update(k, 0.0)).collect();
-    let frames: Vec<GazeFrame> = (0..USERS).map(|k| frame(k, 0.0, 0)).collect();
+    let updates: Vec<TargetUpdate> = (0..USERS).map(|k| update(k, 0.0, lift)).collect();
+    let frames: Vec<GazeFrame> = (0..USERS).map(|k| frame(k, 0.0, 0, lift)).collect();
     let mut sequence = 0u64;
     let mut n_tick = 0u64;
     let started = std::time::Instant::now();
@@ -118,9 +139,7 @@ fn tick(c: &mut Criterion) {
     assert_eq!(published, USERS, "every frame of the second tick is served");
     assert_eq!(state.stats().ring_full, 0);
 
-    let mut group = c.benchmark_group("hot_tick");
-    group.bench_function("64_users", |b| b.iter(|| run_tick(&mut state, &mut from_hot)));
-    group.finish();
+    group.bench_function(name, |b| b.iter(|| run_tick(&mut state, &mut from_hot)));
     assert_eq!(
         state.stats().rejects.counts().iter().sum::<u64>(),
         0,

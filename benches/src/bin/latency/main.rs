@@ -342,22 +342,26 @@ fn drive(options: &Cli) -> Result<()> {
         load_max = load_max.max(load1());
         rows.push(row);
     }
-    // Each row's floor: the iceoryx2 relay with the same hops, wake and load, from this run.
+    // Each row's floor: the iceoryx2 relay with the same hops, wake and load, from this run —
+    // when rows repeat (`--paced-users` runs each paced row three times), the one measured nearest
+    // in time (the earlier on a tie): the machine's floor drifts between rows.
     let snapshot = rows.clone();
-    let find = |row: &Row, floor: PathKind| {
+    let find = |at: usize, row: &Row, floor: PathKind| {
         snapshot
             .iter()
-            .find(|f| {
+            .enumerate()
+            .filter(|(_, f)| {
                 f.path == floor && f.wake == row.wake && f.users == row.users && f.rate_hz == row.rate_hz
             })
-            .map(|f| (f.p50_us, f.p99_us))
+            .min_by_key(|(j, _)| (j.abs_diff(at), *j))
+            .map(|(_, f)| (f.p50_us, f.p99_us))
     };
-    for row in &mut rows {
-        if let Some((p50, p99)) = find(row, row.path.floor()) {
+    for (at, row) in rows.iter_mut().enumerate() {
+        if let Some((p50, p99)) = find(at, row, row.path.floor()) {
             row.raw_relay_p50_us = Some(p50);
             row.raw_relay_p99_us = Some(p99);
         }
-        if let Some((p50, p99)) = find(row, row.path.bare_floor()) {
+        if let Some((p50, p99)) = find(at, row, row.path.bare_floor()) {
             row.gaze_only_relay_p50_us = Some(p50);
             row.gaze_only_relay_p99_us = Some(p99);
         }
