@@ -17,6 +17,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use gazecal_engine::geometry::head_rotation;
 use gazecal_engine::prior::{LabelConfig, Labelled, UserFrame};
+use gazecal_engine::vfoa::VfoaThreshold;
 use gazecal_engine::{angles, Params, TargetView};
 use gazecal_eval::session::{LabelSource, SessionAdapter, SessionSink};
 use gazecal_ipc_types::{
@@ -163,7 +164,11 @@ fn gaze_frame(f: &GazeFrame) {
         pos: [0.5, 1.0, 2.0],
     };
     assert!(target.validate().is_ok() && scene.apply(&target));
-    let _ = scene.vfoa(f, angles(f.gaze[0], f.gaze[1]), 10f64.to_radians());
+    let _ = scene.vfoa(
+        f,
+        angles(f.gaze[0], f.gaze[1]),
+        &VfoaThreshold::new(10f64.to_radians()),
+    );
 }
 
 fn target_update(u: &TargetUpdate) {
