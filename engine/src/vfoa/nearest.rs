@@ -178,12 +178,19 @@ impl TargetPositions {
         let floor = best - SCREEN_MARGIN;
         // Within the margin of the best, or not screened (NaN).
         let candidate = |k: usize, c: f64| k != skip && (c >= floor || c.is_nan());
-        let mut candidates = screen.iter().enumerate().filter(|&(k, &c)| candidate(k, c));
-        if let (Some((k, &c)), None) = (candidates.next(), candidates.next()) {
-            let v = Point3::new(xs[k], ys[k], zs[k]) - eye;
-            let norm2 = v.norm_squared();
-            if c > threshold.screen + SCREEN_MARGIN && norm2 >= SMALLEST_TRUSTED_NORM2 && norm2.is_finite() {
-                return Some(k);
+        // One candidate alone — every value screened, the best finite (so
+        // the viewer's −∞ is below the floor), one value at or above the
+        // floor (counted without a branch per target) — decides alone if it
+        // is clearly within τ.
+        if !unscreened && best > f64::NEG_INFINITY && best > threshold.screen + SCREEN_MARGIN {
+            let near = screen.iter().map(|&c| usize::from(c >= floor)).sum::<usize>();
+            if near == 1 {
+                if let Some(k) = screen.iter().position(|&c| c >= floor) {
+                    let norm2 = (Point3::new(xs[k], ys[k], zs[k]) - eye).norm_squared();
+                    if norm2 >= SMALLEST_TRUSTED_NORM2 && norm2.is_finite() {
+                        return Some(k);
+                    }
+                }
             }
         }
         // `angular_distance(gaze, target)`, with the gaze's direction
