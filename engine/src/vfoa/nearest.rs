@@ -178,11 +178,11 @@ impl TargetPositions {
         let floor = best - SCREEN_MARGIN;
         // Within the margin of the best, or not screened (NaN).
         let candidate = |k: usize, c: f64| k != skip && (c >= floor || c.is_nan());
-        // One candidate alone — every value screened, the best finite (so
-        // the viewer's −∞ is below the floor), one value at or above the
-        // floor (counted without a branch per target) — decides alone if it
-        // is clearly within τ.
-        if !unscreened && best > f64::NEG_INFINITY && best > threshold.screen + SCREEN_MARGIN {
+        // One candidate alone decides if it is clearly within τ: every value
+        // screened, the best above τ's (so finite: the viewer's −∞ is below
+        // the floor), and one value at or above the floor (counted without a
+        // branch per target).
+        if !unscreened && best > threshold.screen + SCREEN_MARGIN {
             let near = screen.iter().map(|&c| usize::from(c >= floor)).sum::<usize>();
             if near == 1 {
                 if let Some(k) = screen.iter().position(|&c| c >= floor) {
