@@ -25,6 +25,7 @@ pub mod align;
 pub mod calib;
 pub mod config;
 pub mod convert;
+pub mod doorbell;
 pub mod guard;
 pub mod hot;
 pub mod messages;
@@ -44,11 +45,9 @@ use std::time::{Duration, Instant};
 
 /// Capacity of each ring between the two threads.
 const RING: usize = 1 << 16;
-/// The calibration thread counts as idle this long after its last input.
-const IDLE_AFTER: Duration = Duration::from_millis(50);
-/// How often an idle calibration thread looks at the clock (`tick`: expiry,
-/// store flushes) when nothing unparks it.
-const IDLE_POLL: Duration = Duration::from_millis(20);
+/// How often a calibration thread without input looks at the clock
+/// (`tick`: expiry, store flushes).
+const TICK_EVERY: Duration = Duration::from_millis(20);
 
 /// Runs the service until `stop` is set; returns once both threads ended.
 pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
@@ -77,13 +76,14 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let (mut outbound, mut from_calib) = rtrb::RingBuffer::new(RING);
     let calib_config = config.clone();
     let calib_stop = Arc::clone(&stop);
+    let bell = Arc::new(doorbell::Doorbell::default());
+    let calib_bell = Arc::clone(&bell);
     let calib = std::thread::Builder::new()
         .name("gazecal-calib".into())
         .spawn(move || {
             calib_config.background_priority.apply_or_warn();
             let mut state = calib::Calibration::with_store(calib_config, persist);
             let started = Instant::now();
-            let mut last_busy = started;
             let mut dropped = 0u64;
             let mut send = |message| {
                 if outbound.push(message).is_err() {
@@ -103,17 +103,10 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     state.close_store();
                     break;
                 }
-                if any {
-                    last_busy = Instant::now();
-                } else {
-                    // The IPC thread unparks us at most every UNPARK_EVERY: poll
-                    // that often while input keeps coming, rarely once idle.
-                    let wait = if last_busy.elapsed() < IDLE_AFTER {
-                        hot::UNPARK_EVERY
-                    } else {
-                        IDLE_POLL
-                    };
-                    std::thread::park_timeout(wait);
+                if !any {
+                    // The IPC thread rings after pushing; the timeout is for
+                    // `tick` (expiry, store flushes) only.
+                    calib_bell.sleep(TICK_EVERY, || !inbound.is_empty());
                 }
             }
             let stats = state.stats();
@@ -126,6 +119,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
         &mut to_calib,
         &mut from_calib,
         calib.thread(),
+        &bell,
         known,
     );
     stop.store(true, Ordering::Relaxed);

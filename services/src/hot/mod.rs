@@ -25,6 +25,7 @@ mod state;
 pub use state::{ContextSample, HotState, Installed};
 
 use crate::config::{ServiceConfig, WakePolicy};
+use crate::doorbell::Doorbell;
 use crate::guard::Rejects;
 use crate::messages::{Inbound, Outbound};
 use crate::registry::UserKey;
@@ -196,10 +197,6 @@ impl Ports {
 /// resumed them. Grows only when a user leaves, never per frame.
 pub type KnownParams = std::collections::HashMap<UserKey, ModelParams>;
 
-/// Least time between two unparks of the calibration thread (see
-/// `crate::run`, whose calibration loop polls this often while it has work).
-pub const UNPARK_EVERY: Duration = Duration::from_millis(1);
-
 /// Runs the IPC thread until `stop` is set.
 pub fn run(
     config: &ServiceConfig,
@@ -207,6 +204,7 @@ pub fn run(
     to_calib: &mut rtrb::Producer<Inbound>,
     from_calib: &mut rtrb::Consumer<Outbound>,
     calib_thread: &Thread,
+    calib_bell: &Doorbell,
     known: KnownParams,
 ) -> anyhow::Result<HotStats> {
     let names = ServiceNames::new(&config.prefix).context("service-name prefix")?;
@@ -223,9 +221,6 @@ pub fn run(
     let limit = config.input.drain_per_round;
     let started = Instant::now();
     let mut last_work = Instant::now();
-    let mut last_unpark = Instant::now()
-        .checked_sub(UNPARK_EVERY)
-        .unwrap_or_else(Instant::now);
     let mut last_housekeeping = Instant::now();
     // Watermarks read but not forwarded yet (see below); kept across rounds.
     let mut marks = [Watermark::ZEROED; MARKS_PER_ROUND];
@@ -320,13 +315,6 @@ pub fn run(
 
         if work > 0 {
             last_work = Instant::now();
-            // An unpark of a parked thread is a futex wake-up (a syscall, and
-            // a thread scheduled next to the consumer): at most one per
-            // `UNPARK_EVERY`; the calibration thread polls as often while busy.
-            if last_work.duration_since(last_unpark) >= UNPARK_EVERY {
-                calib_thread.unpark();
-                last_unpark = last_work;
-            }
         }
         if last_housekeeping.elapsed() >= Duration::from_millis(100) {
             last_housekeeping = Instant::now();
@@ -338,6 +326,12 @@ pub fn run(
                 .corrected
                 .update_connections()
                 .context("corrected connections")?;
+        }
+        // After this round's samples were published and notified: a futex
+        // wake-up, only if something was forwarded and the calibration
+        // thread sleeps.
+        if state.take_forwarded() {
+            calib_bell.ring(calib_thread);
         }
         if work > 0 {
             continue;

@@ -58,6 +58,9 @@ pub struct HotState<'a> {
     clock: SessionClock,
     stats: HotStats,
     to_calib: &'a mut rtrb::Producer<Inbound>,
+    /// Whether a message was pushed to the calibration thread since
+    /// [`HotState::take_forwarded`].
+    forwarded: bool,
 }
 
 /// A context payload: what the guard needs of it and how it is forwarded.
@@ -136,6 +139,7 @@ impl<'a> HotState<'a> {
             clock: SessionClock::default(),
             stats: HotStats::new(config.input.log_interval_s),
             to_calib,
+            forwarded: false,
         }
     }
 
@@ -150,9 +154,16 @@ impl<'a> HotState<'a> {
     }
 
     fn forward(&mut self, message: Inbound) {
-        if self.to_calib.push(message).is_err() {
-            self.stats.ring_full += 1;
+        match self.to_calib.push(message) {
+            Ok(()) => self.forwarded = true,
+            Err(_) => self.stats.ring_full += 1,
         }
+    }
+
+    /// Whether anything was pushed to the calibration thread since the last
+    /// call (the caller then wakes it).
+    pub fn take_forwarded(&mut self) -> bool {
+        std::mem::take(&mut self.forwarded)
     }
 
     /// A watermark read from the clock port at `now_ns`: the mark if it is
@@ -348,6 +359,7 @@ impl<'a> HotState<'a> {
             known,
             to_calib,
             stats,
+            forwarded,
             ..
         } = self;
         let mut any = false;
@@ -358,8 +370,9 @@ impl<'a> HotState<'a> {
                 Some(params) => drop(known.insert(key, params)),
                 None => drop(known.remove(&key)),
             }
-            if to_calib.push(Inbound::Left { slot, user }).is_err() {
-                stats.ring_full += 1;
+            match to_calib.push(Inbound::Left { slot, user }) {
+                Ok(()) => *forwarded = true,
+                Err(_) => stats.ring_full += 1,
             }
             any = true;
         });
