@@ -13,7 +13,7 @@
 //! viewers (those looking along x) see the same seats of every later
 //! meeting exactly behind the person they look at: exact ties, which the
 //! VFOA settles by exact distances (the costly case; the `latency` bench's
-//! moving heads make it rare).
+//! moving heads should make it rare; not counted).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gazecal_engine::geometry::{head_rotation, target_direction};
