@@ -13,9 +13,16 @@
 //! viewers (those looking along x) see the same seats of every later
 //! meeting exactly behind the person they look at: exact ties, which the
 //! VFOA settles by exact distances (the costly case; the `latency` bench's
-//! moving heads should make it rare; not counted).
+//! moving heads should make it rare; not counted). And `64_users_cold`:
+//! the first scene with the caches of the thread's core emptied before
+//! every tick (a buffer twice the L2 size written over, untimed) and the
+//! forwarding ring of the service's size, so that each tick writes to
+//! ring memory untouched for 500 ticks — the live service sleeps 33 ms
+//! between ticks while other processes run, and its ticks cost about
+//! three times the warm figure (`benches/README.md`); this bounds what
+//! cache misses add.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use gazecal_engine::geometry::{head_rotation, target_direction};
 use gazecal_ipc_types::{
     monotonic_ns, GazeFrame, Id, ModelCode, ModelParams, Payload, TargetKind, TargetOp, TargetUpdate,
@@ -75,10 +82,26 @@ fn frame(k: usize, t: f64, sequence: u64, lift: f64) -> GazeFrame {
 
 fn tick(c: &mut Criterion) {
     let mut group = c.benchmark_group("hot_tick");
-    tick_in(&mut group, "64_users", 0.01);
-    tick_in(&mut group, "64_users_collinear", 0.0);
+    tick_in(&mut group, "64_users", 0.01, Caches::Warm);
+    tick_in(&mut group, "64_users_collinear", 0.0, Caches::Warm);
+    tick_in(&mut group, "64_users_cold", 0.01, Caches::Cold);
     group.finish();
 }
+
+/// What the caches hold when a tick starts.
+#[derive(Clone, Copy, PartialEq)]
+enum Caches {
+    /// Whatever the previous tick left (criterion's loop): a small ring,
+    /// everything in L1/L2.
+    Warm,
+    /// Nothing of the tick: a buffer of twice the L2 size written over
+    /// before each tick, and a ring of the service's size.
+    Cold,
+}
+
+/// Bytes written over between cold ticks: twice the 2 MiB L2 of the
+/// machines the figures come from.
+const EVICT_BYTES: usize = 4 << 20;
 
 /// Benchmarks a tick as `name` in the scene whose tables rise by `lift`
 /// metres per meeting.
@@ -86,12 +109,17 @@ fn tick_in(
     group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: &str,
     lift: f64,
+    caches: Caches,
 ) {
     let config = ServiceConfig {
         capacity: USERS,
         ..ServiceConfig::default()
     };
-    let (mut to_calib, mut from_hot) = rtrb::RingBuffer::<Inbound>::new(4 * USERS);
+    let ring = match caches {
+        Caches::Warm => 4 * USERS,
+        Caches::Cold => gazecal_service::RING,
+    };
+    let (mut to_calib, mut from_hot) = rtrb::RingBuffer::<Inbound>::new(ring);
     let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
     // Built once: a tick only sets times and sequence numbers.
     let updates: Vec<TargetUpdate> = (0..USERS).map(|k| update(k, 0.0, lift)).collect();
@@ -139,7 +167,24 @@ fn tick_in(
     assert_eq!(published, USERS, "every frame of the second tick is served");
     assert_eq!(state.stats().ring_full, 0);
 
-    group.bench_function(name, |b| b.iter(|| run_tick(&mut state, &mut from_hot)));
+    match caches {
+        Caches::Warm => group.bench_function(name, |b| b.iter(|| run_tick(&mut state, &mut from_hot))),
+        Caches::Cold => {
+            let mut evict = vec![0u64; EVICT_BYTES / 8];
+            let mut round = 0u64;
+            group.bench_function(name, |b| {
+                b.iter_batched(
+                    || {
+                        round += 1;
+                        evict.iter_mut().for_each(|w| *w = w.wrapping_add(round));
+                        black_box(&evict);
+                    },
+                    |()| run_tick(&mut state, &mut from_hot),
+                    BatchSize::PerIteration,
+                )
+            })
+        }
+    };
     assert_eq!(
         state.stats().rejects.counts().iter().sum::<u64>(),
         0,

@@ -43,8 +43,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Capacity of each ring between the two threads.
-const RING: usize = 1 << 16;
+/// Capacity of each ring between the two threads (public so that the
+/// `hot_tick` bench forwards into a ring of the service's size).
+pub const RING: usize = 1 << 16;
 /// How often a calibration thread without input looks at the clock
 /// (`tick`: expiry, store flushes).
 const TICK_EVERY: Duration = Duration::from_millis(20);
