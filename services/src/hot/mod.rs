@@ -227,6 +227,9 @@ pub fn run(
     let mut n_marks = 0;
     // Corrected samples published since consumers were last notified.
     let mut unnotified = 0u32;
+    // A batch of frames with their receive times, and what it publishes.
+    let mut batch = [(GazeFrame::ZEROED, 0u64); BATCH];
+    let mut outputs = [CorrectedGaze::ZEROED; BATCH];
     tracing::info!(prefix = config.prefix, capacity = config.capacity, "serving");
 
     while !stop.load(Ordering::Relaxed) {
@@ -267,14 +270,32 @@ pub fn run(
         let (n, more) = drain(&ports.actions, limit, |e| state.context(e, now_ns))?;
         (work, cut) = (work + n, cut | more);
 
+        // Frames in batches: a batch is received, then handled, then
+        // published, so that each stage's code runs for several frames in a
+        // row instead of alternating with iceoryx2's for every frame.
         let mut frames_read = 0;
         while frames_read < limit {
-            let Some(frame) = receive_copy(&ports.gaze, "gaze")? else {
+            let mut n = 0;
+            while n < BATCH && frames_read + n < limit {
+                let Some(frame) = receive_copy(&ports.gaze, "gaze")? else {
+                    break;
+                };
+                batch[n] = (frame, monotonic_ns());
+                n += 1;
+            }
+            frames_read += n;
+            let mut m = 0;
+            for &(frame, receive_ns) in &batch[..n] {
+                if let Some(out) = state.frame(frame, receive_ns, now) {
+                    outputs[m] = out;
+                    m += 1;
+                }
+            }
+            for out in &outputs[..m] {
+                publish(&ports, *out, &mut state, &mut unnotified)?;
+            }
+            if n < BATCH {
                 break;
-            };
-            frames_read += 1;
-            if let Some(out) = state.frame(frame, monotonic_ns(), now) {
-                publish(&ports, out, &mut state, &mut unnotified)?;
             }
         }
         notify(&ports, &mut unnotified);
@@ -368,13 +389,24 @@ fn drain<T: ContextSample + Copy>(
     limit: usize,
     mut handle: impl FnMut(T),
 ) -> anyhow::Result<(usize, bool)> {
+    // In batches, as the frames are (see `run`).
+    let mut batch = [T::ZEROED; BATCH];
     let mut received = 0;
     while received < limit {
-        let Some(payload) = receive_copy(subscriber, T::STREAM.name())? else {
+        let (mut n, mut empty) = (0, false);
+        while n < BATCH && received + n < limit {
+            let Some(payload) = receive_copy(subscriber, T::STREAM.name())? else {
+                empty = true;
+                break;
+            };
+            batch[n] = payload;
+            n += 1;
+        }
+        received += n;
+        batch[..n].iter().for_each(|&payload| handle(payload));
+        if empty {
             return Ok((received, false));
-        };
-        received += 1;
-        handle(payload);
+        }
     }
     Ok((received, true))
 }
@@ -444,11 +476,68 @@ fn publish(
 /// published, then notified together (at most this many at a time).
 pub const NOTIFY_BATCH: u32 = 16;
 
+/// Frames received before they are handled and published: one
+/// notification's worth.
+const BATCH: usize = NOTIFY_BATCH as usize;
+
 /// Wakes the consumers of corrected gaze if samples were published since
 /// the last notification.
 fn notify(ports: &Ports, unnotified: &mut u32) {
     if *unnotified > 0 {
         let _ = ports.corrected_event.notify();
         *unnotified = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `drain` reads a port batch by batch: whatever the queue and the
+    /// limit, it must hand over every queued sample once and in order, stop
+    /// at the limit, and say that it stopped there exactly when samples may
+    /// be left (a batch cut short by the limit is not an empty port).
+    #[test]
+    fn drain_hands_over_everything_up_to_the_limit_in_order() -> anyhow::Result<()> {
+        let node = NodeBuilder::new()
+            .config(&Config::default())
+            .create::<ipc::Service>()?;
+        let name = format!("gazecal-test/hot-drain-{}", std::process::id());
+        let service = qos::TARGETS
+            .apply(
+                node.service_builder(&service_name(&name)?)
+                    .publish_subscribe::<TargetUpdate>(),
+            )
+            .open_or_create()?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(qos::TARGETS.subscriber_buffer)
+            .create()?;
+        let publisher = service.publisher_builder().create()?;
+        for queued in [0, 1, BATCH - 1, BATCH, BATCH + 1, 3 * BATCH, 100] {
+            for limit in [1, BATCH - 1, BATCH, BATCH + 3, 2 * BATCH, 256] {
+                for k in 0..queued {
+                    let mut update = TargetUpdate::ZEROED;
+                    update.t = k as f64;
+                    publisher.send_copy(update)?;
+                }
+                let mut seen = Vec::new();
+                let (n, cut) = drain(&subscriber, limit, |u: TargetUpdate| seen.push(u.t))?;
+                let expected = queued.min(limit);
+                let case = format!("{queued} queued, limit {limit}");
+                assert_eq!(n, expected, "{case}");
+                assert_eq!(
+                    seen,
+                    (0..expected).map(|k| k as f64).collect::<Vec<_>>(),
+                    "{case}"
+                );
+                assert_eq!(cut, queued >= limit, "{case}");
+                let mut rest = Vec::new();
+                drain(&subscriber, usize::MAX, |u: TargetUpdate| rest.push(u.t))?;
+                let left: Vec<f64> = (expected..queued).map(|k| k as f64).collect();
+                assert_eq!(rest, left, "{case}: what the first drain left");
+            }
+        }
+        Ok(())
     }
 }
