@@ -14,13 +14,14 @@
 //! meeting exactly behind the person they look at: exact ties, which the
 //! VFOA settles by exact distances (the costly case; the `latency` bench's
 //! moving heads should make it rare; not counted). And `64_users_cold`:
-//! the first scene with the caches of the thread's core emptied before
-//! every tick (a buffer twice the L2 size written over, untimed) and the
-//! forwarding ring of the service's size, so that each tick writes to
-//! ring memory untouched for 500 ticks — the live service sleeps 33 ms
-//! between ticks while other processes run, and its ticks cost about
-//! three times the warm figure (`benches/README.md`); this bounds what
-//! cache misses add.
+//! the first scene with a buffer twice the L2 size written over before
+//! every tick (untimed; meant to empty L1 and L2, not verified with cache
+//! counters, which the VM of the figures does not expose; L3 is not
+//! emptied) and the forwarding ring of the service's size, so that each
+//! tick writes to ring memory untouched for ≈ 500 ticks — the live
+//! service sleeps 33 ms between ticks while other processes run, and its
+//! IPC thread spends ≈ 85 µs a tick more than the relay floor, about four
+//! times the warm figure (`benches/README.md`).
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use gazecal_engine::geometry::{head_rotation, target_direction};
@@ -94,8 +95,8 @@ enum Caches {
     /// Whatever the previous tick left (criterion's loop): a small ring,
     /// everything in L1/L2.
     Warm,
-    /// Nothing of the tick: a buffer of twice the L2 size written over
-    /// before each tick, and a ring of the service's size.
+    /// A buffer of twice the L2 size written over before each tick (to
+    /// empty L1 and L2), and a ring of the service's size.
     Cold,
 }
 

@@ -1,5 +1,6 @@
 //! The IPC thread — the hot path. It owns every iceoryx2 port: it receives
-//! gaze frames and context, corrects each frame on arrival with its user's
+//! gaze frames and context, corrects each frame as it is read (in batches
+//! of up to 16, see `drain_in_batches`) with its user's
 //! latest parameters, publishes the corrected gaze, forwards everything to
 //! the calibration thread through a wait-free ring, installs the parameters
 //! that thread sends back, and answers control requests.
@@ -228,13 +229,18 @@ pub fn run(
     // Corrected samples published since consumers were last notified.
     let mut unnotified = 0u32;
     // A batch of frames with their receive times, and what it publishes.
-    let mut batch = [(GazeFrame::ZEROED, 0u64); BATCH];
+    let mut frames = [(GazeFrame::ZEROED, 0u64); BATCH];
     let mut outputs = [CorrectedGaze::ZEROED; BATCH];
+    // The same for the context ports.
+    let mut targets = [TargetUpdate::ZEROED; BATCH];
+    let mut speech = [SpeechEvent::ZEROED; BATCH];
+    let mut actions = [ActionEvent::ZEROED; BATCH];
     tracing::info!(prefix = config.prefix, capacity = config.capacity, "serving");
 
     while !stop.load(Ordering::Relaxed) {
         let mut work = 0usize;
-        // A port whose drain stopped at the limit with samples left.
+        // A port whose drain reached the limit before the port was seen
+        // empty (samples may be left).
         let mut cut = false;
         let now = started.elapsed().as_secs_f64();
         let now_ns = monotonic_ns();
@@ -263,44 +269,36 @@ pub fn run(
         }
 
         // Context first, so that a frame sees the targets published before it.
-        let (n, more) = drain(&ports.targets, limit, |u| state.context(u, now_ns))?;
+        let (n, more) = drain(&ports.targets, limit, &mut targets, |u| state.context(u, now_ns))?;
         (work, cut) = (work + n, cut | more);
-        let (n, more) = drain(&ports.speech, limit, |e| state.context(e, now_ns))?;
+        let (n, more) = drain(&ports.speech, limit, &mut speech, |e| state.context(e, now_ns))?;
         (work, cut) = (work + n, cut | more);
-        let (n, more) = drain(&ports.actions, limit, |e| state.context(e, now_ns))?;
+        let (n, more) = drain(&ports.actions, limit, &mut actions, |e| state.context(e, now_ns))?;
         (work, cut) = (work + n, cut | more);
 
-        // Frames in batches: a batch is received, then handled, then
-        // published, so that each stage's code runs for several frames in a
-        // row instead of alternating with iceoryx2's for every frame.
-        let mut frames_read = 0;
-        while frames_read < limit {
-            let mut n = 0;
-            while n < BATCH && frames_read + n < limit {
-                let Some(frame) = receive_copy(&ports.gaze, "gaze")? else {
-                    break;
-                };
-                batch[n] = (frame, monotonic_ns());
-                n += 1;
-            }
-            frames_read += n;
-            let mut m = 0;
-            for &(frame, receive_ns) in &batch[..n] {
-                if let Some(out) = state.frame(frame, receive_ns, now) {
-                    outputs[m] = out;
-                    m += 1;
+        // Frames in batches, as every port is read (`drain_in_batches`):
+        // a batch is received, then handled, then published.
+        let (frames_read, more) = drain_in_batches(
+            &ports.gaze,
+            "gaze",
+            limit,
+            &mut frames,
+            |frame| (frame, monotonic_ns()),
+            |batch| {
+                let mut m = 0;
+                for &(frame, receive_ns) in batch {
+                    if let Some(out) = state.frame(frame, receive_ns, now) {
+                        outputs[m] = out;
+                        m += 1;
+                    }
                 }
-            }
-            for out in &outputs[..m] {
-                publish(&ports, *out, &mut state, &mut unnotified)?;
-            }
-            if n < BATCH {
-                break;
-            }
-        }
+                outputs[..m]
+                    .iter()
+                    .try_for_each(|out| publish(&ports, *out, &mut state, &mut unnotified))
+            },
+        )?;
         notify(&ports, &mut unnotified);
-        work += frames_read;
-        cut |= frames_read == limit;
+        (work, cut) = (work + frames_read, cut | more);
 
         if !cut {
             for mark in &marks[..n_marks] {
@@ -381,29 +379,61 @@ pub fn run(
     Ok(*state.stats())
 }
 
-/// Receives up to `limit` samples from `subscriber` and hands each to
-/// `handle`; returns how many were received and whether the limit stopped
-/// the drain (samples may be left).
+/// Receives up to `limit` samples from `subscriber` (in batches, read into
+/// `buffer`) and hands each to `handle`; returns how many were received and whether the drain reached
+/// the limit before the port was seen empty (samples may be left).
 fn drain<T: ContextSample + Copy>(
     subscriber: &Sub<T>,
     limit: usize,
+    buffer: &mut [T; BATCH],
     mut handle: impl FnMut(T),
 ) -> anyhow::Result<(usize, bool)> {
-    // In batches, as the frames are (see `run`).
-    let mut batch = [T::ZEROED; BATCH];
+    let port = T::STREAM.name();
+    drain_in_batches(
+        subscriber,
+        port,
+        limit,
+        buffer,
+        |payload| payload,
+        |batch| {
+            batch.iter().for_each(|&payload| handle(payload));
+            Ok(())
+        },
+    )
+}
+
+/// Receives up to `limit` samples from `subscriber` (`port` names it in an
+/// error) in batches of at most
+/// [`BATCH`]: each batch is read into `buffer` (every sample through
+/// `entry`, e.g. to stamp its receive time), then handed to `handle` whole,
+/// so that the caller's code runs for several samples in a row instead of
+/// alternating with iceoryx2's for each. Returns how many were received
+/// and whether the limit was reached before the port was seen empty
+/// (samples may be left). On an error, the samples of the batch being read
+/// are not handled: the IPC thread stops on any error, so nothing is
+/// served after them.
+fn drain_in_batches<T: core::fmt::Debug + ZeroCopySend + Copy, U: Copy>(
+    subscriber: &Sub<T>,
+    port: &'static str,
+    limit: usize,
+    buffer: &mut [U; BATCH],
+    mut entry: impl FnMut(T) -> U,
+    mut handle: impl FnMut(&[U]) -> anyhow::Result<()>,
+) -> anyhow::Result<(usize, bool)> {
     let mut received = 0;
     while received < limit {
+        let room = BATCH.min(limit - received);
         let (mut n, mut empty) = (0, false);
-        while n < BATCH && received + n < limit {
-            let Some(payload) = receive_copy(subscriber, T::STREAM.name())? else {
+        while n < room {
+            let Some(payload) = receive_copy(subscriber, port)? else {
                 empty = true;
                 break;
             };
-            batch[n] = payload;
+            buffer[n] = entry(payload);
             n += 1;
         }
         received += n;
-        batch[..n].iter().for_each(|&payload| handle(payload));
+        handle(&buffer[..n])?;
         if empty {
             return Ok((received, false));
         }
@@ -476,8 +506,8 @@ fn publish(
 /// published, then notified together (at most this many at a time).
 pub const NOTIFY_BATCH: u32 = 16;
 
-/// Frames received before they are handled and published: one
-/// notification's worth.
+/// Samples of a port received before they are handled (and, for frames,
+/// published): one notification's worth.
 const BATCH: usize = NOTIFY_BATCH as usize;
 
 /// Wakes the consumers of corrected gaze if samples were published since
@@ -493,7 +523,8 @@ fn notify(ports: &Ports, unnotified: &mut u32) {
 mod tests {
     use super::*;
 
-    /// `drain` reads a port batch by batch: whatever the queue and the
+    /// `drain` reads a port batch by batch (through `drain_in_batches`, as
+    /// the frame loop does): whatever the queue and the
     /// limit, it must hand over every queued sample once and in order, stop
     /// at the limit, and say that it stopped there exactly when samples may
     /// be left (a batch cut short by the limit is not an empty port).
@@ -514,6 +545,7 @@ mod tests {
             .buffer_size(qos::TARGETS.subscriber_buffer)
             .create()?;
         let publisher = service.publisher_builder().create()?;
+        let mut buffer = [TargetUpdate::ZEROED; BATCH];
         for queued in [0, 1, BATCH - 1, BATCH, BATCH + 1, 3 * BATCH, 100] {
             for limit in [1, BATCH - 1, BATCH, BATCH + 3, 2 * BATCH, 256] {
                 for k in 0..queued {
@@ -522,7 +554,7 @@ mod tests {
                     publisher.send_copy(update)?;
                 }
                 let mut seen = Vec::new();
-                let (n, cut) = drain(&subscriber, limit, |u: TargetUpdate| seen.push(u.t))?;
+                let (n, cut) = drain(&subscriber, limit, &mut buffer, |u: TargetUpdate| seen.push(u.t))?;
                 let expected = queued.min(limit);
                 let case = format!("{queued} queued, limit {limit}");
                 assert_eq!(n, expected, "{case}");
@@ -533,7 +565,9 @@ mod tests {
                 );
                 assert_eq!(cut, queued >= limit, "{case}");
                 let mut rest = Vec::new();
-                drain(&subscriber, usize::MAX, |u: TargetUpdate| rest.push(u.t))?;
+                drain(&subscriber, usize::MAX, &mut buffer, |u: TargetUpdate| {
+                    rest.push(u.t)
+                })?;
                 let left: Vec<f64> = (expected..queued).map(|k| k as f64).collect();
                 assert_eq!(rest, left, "{case}: what the first drain left");
             }
