@@ -90,10 +90,10 @@ fn tick(c: &mut Criterion) {
 }
 
 /// What the caches hold when a tick starts.
-#[derive(Clone, Copy, PartialEq)]
+#[derive(Clone, Copy)]
 enum Caches {
-    /// Whatever the previous tick left (criterion's loop): a small ring,
-    /// everything in L1/L2.
+    /// Whatever the previous tick left (criterion's loop), with a ring of
+    /// 256 messages.
     Warm,
     /// A buffer of twice the L2 size written over before each tick (to
     /// empty L1 and L2), and a ring of the service's size.

@@ -380,8 +380,9 @@ pub fn run(
 }
 
 /// Receives up to `limit` samples from `subscriber` (in batches, read into
-/// `buffer`) and hands each to `handle`; returns how many were received and whether the drain reached
-/// the limit before the port was seen empty (samples may be left).
+/// `buffer`) and hands each to `handle`; returns how many were received
+/// and whether the drain reached the limit before the port was seen empty
+/// (samples may be left).
 fn drain<T: ContextSample + Copy>(
     subscriber: &Sub<T>,
     limit: usize,
@@ -403,9 +404,9 @@ fn drain<T: ContextSample + Copy>(
 }
 
 /// Receives up to `limit` samples from `subscriber` (`port` names it in an
-/// error) in batches of at most
-/// [`BATCH`]: each batch is read into `buffer` (every sample through
-/// `entry`, e.g. to stamp its receive time), then handed to `handle` whole,
+/// error) in batches of at most [`BATCH`]: each batch is read into `buffer`
+/// (every sample through `entry`, e.g. to stamp its receive time), then
+/// handed to `handle` whole,
 /// so that the caller's code runs for several samples in a row instead of
 /// alternating with iceoryx2's for each. Returns how many were received
 /// and whether the limit was reached before the port was seen empty
