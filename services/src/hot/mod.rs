@@ -25,7 +25,7 @@ mod state;
 
 pub use state::{ContextSample, HotState, Installed};
 
-use crate::config::{ServiceConfig, WakePolicy};
+use crate::config::{ServiceConfig, Serving, WakePolicy};
 use crate::doorbell::Doorbell;
 use crate::guard::Rejects;
 use crate::messages::{Inbound, Outbound};
@@ -220,6 +220,9 @@ pub fn run(
     }
     let mut state = HotState::new(config, known, to_calib);
     let limit = config.input.drain_per_round;
+    // When the oldest message not yet announced to the calibration thread
+    // was forwarded (see `RoundEnd::after`).
+    let mut unrung_since: Option<Instant> = None;
     let started = Instant::now();
     let mut last_work = Instant::now();
     let mut last_housekeeping = Instant::now();
@@ -348,19 +351,24 @@ pub fn run(
         }
         // After this round's samples were published and notified: a futex
         // wake-up, only if something was forwarded and the calibration
-        // thread sleeps.
+        // thread sleeps — and, when the IPC thread does not block, only once
+        // the burst is over (`RoundEnd::after`).
         if state.take_forwarded() {
+            unrung_since.get_or_insert_with(Instant::now);
+        }
+        let end = RoundEnd::after(
+            config,
+            (work == 0).then(|| last_work.elapsed()),
+            unrung_since.map(|since| since.elapsed()),
+        );
+        if end.ring {
             calib_bell.ring(calib_thread);
+            unrung_since = None;
         }
         if work > 0 {
             continue;
         }
-        let block = match config.wake {
-            WakePolicy::Spinning => false,
-            WakePolicy::Blocking => true,
-            WakePolicy::Hybrid { spin_us } => last_work.elapsed() >= Duration::from_micros(spin_us),
-        };
-        if block {
+        if end.block {
             // A signal (the Ctrl-C that stops us) interrupts the wait with an
             // error: that is not a failure, the loop condition decides.
             if let Err(e) =
@@ -378,6 +386,59 @@ pub fn run(
     drop(guards);
     Ok(*state.stats())
 }
+
+/// What the IPC thread does at the end of a round: whether it wakes the
+/// calibration thread for what it forwarded, and whether it waits for a
+/// notification or polls again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct RoundEnd {
+    /// Wake the calibration thread (a futex call if it sleeps).
+    ring: bool,
+    /// Wait on the wait set (else yield and poll again).
+    block: bool,
+}
+
+impl RoundEnd {
+    /// After a round that found no work for `idle` (`None`: it had work),
+    /// with the oldest message not yet announced to the calibration thread
+    /// forwarded `unrung_for` ago (`None`: nothing unannounced).
+    ///
+    /// A thread that polls (spinning, or hybrid before it blocks) yields its
+    /// vCPU between empty rounds, and a woken calibration thread queued on
+    /// that vCPU takes it at such a yield, in the middle of a burst, and
+    /// keeps it until it sleeps or the scheduler's next tick: the rest of
+    /// the burst waits. So a polling thread rings once the burst is over
+    /// (hybrid: as it blocks; spinning: after [`SPINNING_BELL_QUIET`]), or
+    /// once a message has waited [`BELL_OVERDUE`]; a blocking one after
+    /// every round, as it leaves the vCPU anyway. In ordered serving the
+    /// corrected frames come from the calibration thread: it is rung at
+    /// once. Whatever the policy, a thread that blocks has rung first.
+    fn after(config: &ServiceConfig, idle: Option<Duration>, unrung_for: Option<Duration>) -> RoundEnd {
+        let block = idle.is_some_and(|idle| match config.wake {
+            WakePolicy::Spinning => false,
+            WakePolicy::Blocking => true,
+            WakePolicy::Hybrid { spin_us } => idle >= Duration::from_micros(spin_us),
+        });
+        let quiet = match (config.serving, config.wake) {
+            (Serving::Ordered, _) | (_, WakePolicy::Blocking) => true,
+            (_, WakePolicy::Spinning) => idle.is_some_and(|idle| idle >= SPINNING_BELL_QUIET),
+            (_, WakePolicy::Hybrid { .. }) => block,
+        };
+        let ring = unrung_for.is_some_and(|waited| quiet || waited >= BELL_OVERDUE);
+        RoundEnd { ring, block }
+    }
+}
+
+/// How long a spinning IPC thread finds no work before it wakes the
+/// calibration thread ([`RoundEnd::after`]): the service's default hybrid
+/// spin, longer than the gaps within a burst (a publisher's tick of 64
+/// users is sent in about 180 µs).
+const SPINNING_BELL_QUIET: Duration = Duration::from_micros(200);
+
+/// The longest the calibration thread is left unwoken with forwarded work
+/// while a polling IPC thread is never idle long enough to ring (a stream
+/// flat out): labels and refits lag the frames by about this much at most.
+const BELL_OVERDUE: Duration = Duration::from_millis(2);
 
 /// Receives up to `limit` samples from `subscriber` (in batches, read into
 /// `buffer`) and hands each to `handle`; returns how many were received
@@ -523,6 +584,62 @@ fn notify(ports: &Ports, unnotified: &mut u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    fn wake_policy() -> impl Strategy<Value = WakePolicy> {
+        prop_oneof![
+            Just(WakePolicy::Blocking),
+            Just(WakePolicy::Spinning),
+            (0u64..1_000).prop_map(|spin_us| WakePolicy::Hybrid { spin_us }),
+        ]
+    }
+
+    fn micros() -> impl Strategy<Value = Option<Duration>> {
+        proptest::option::of((0u64..5_000).prop_map(Duration::from_micros))
+    }
+
+    proptest! {
+        /// The bell's rules (`RoundEnd::after`): a thread never blocks with
+        /// unannounced work (the calibration thread would wait for its
+        /// 20 ms timeout), a polling thread never rings within a burst
+        /// unless a message is overdue, and nothing is rung for nothing.
+        #[test]
+        fn a_round_rings_before_it_blocks_and_not_within_a_burst(
+            wake in wake_policy(),
+            ordered in any::<bool>(),
+            idle in micros(),
+            unrung_for in micros(),
+        ) {
+            let config = ServiceConfig {
+                wake,
+                serving: if ordered { Serving::Ordered } else { Serving::Immediate },
+                ..ServiceConfig::default()
+            };
+            let end = RoundEnd::after(&config, idle, unrung_for);
+            if end.block {
+                prop_assert!(end.ring || unrung_for.is_none(), "blocked with unannounced work");
+            }
+            prop_assert_eq!(end.block, idle.is_some() && match wake {
+                WakePolicy::Blocking => true,
+                WakePolicy::Spinning => false,
+                WakePolicy::Hybrid { spin_us } => idle >= Some(Duration::from_micros(spin_us)),
+            });
+            match unrung_for {
+                None => prop_assert!(!end.ring, "rang for nothing"),
+                Some(waited) if waited >= BELL_OVERDUE => prop_assert!(end.ring, "overdue, not rung"),
+                Some(_) => {
+                    let polling = !matches!(wake, WakePolicy::Blocking) && !ordered;
+                    if !polling {
+                        prop_assert!(end.ring, "ordered serving and blocking threads ring at once");
+                    } else if idle.is_none() {
+                        prop_assert!(!end.ring, "rang within a burst");
+                    } else if wake == WakePolicy::Spinning {
+                        prop_assert_eq!(end.ring, idle >= Some(SPINNING_BELL_QUIET));
+                    }
+                }
+            }
+        }
+    }
 
     /// `drain` reads a port batch by batch (through `drain_in_batches`, as
     /// the frame loop does): whatever the queue and the
