@@ -351,8 +351,8 @@ pub fn run(
         }
         // After this round's samples were published and notified: a futex
         // wake-up, only if something was forwarded and the calibration
-        // thread sleeps — and, when the IPC thread does not block, only once
-        // the burst is over (`RoundEnd::after`).
+        // thread sleeps — and, when the IPC thread spins, only once the
+        // burst is over (`RoundEnd::after`).
         if state.take_forwarded() {
             unrung_since.get_or_insert_with(Instant::now);
         }
@@ -403,16 +403,19 @@ impl RoundEnd {
     /// with the oldest message not yet announced to the calibration thread
     /// forwarded `unrung_for` ago (`None`: nothing unannounced).
     ///
-    /// A thread that polls (spinning, or hybrid before it blocks) yields its
-    /// vCPU between empty rounds, and a woken calibration thread queued on
-    /// that vCPU takes it at such a yield, in the middle of a burst, and
-    /// keeps it until it sleeps or the scheduler's next tick: the rest of
-    /// the burst waits. So a polling thread rings once the burst is over
-    /// (hybrid: as it blocks; spinning: after [`SPINNING_BELL_QUIET`]), or
-    /// once a message has waited [`BELL_OVERDUE`]; a blocking one after
-    /// every round, as it leaves the vCPU anyway. In ordered serving the
-    /// corrected frames come from the calibration thread: it is rung at
-    /// once. Whatever the policy, a thread that blocks has rung first.
+    /// A spinning thread's consumers spin too and yield their vCPU between
+    /// empty polls; a woken calibration thread queued on that vCPU takes it
+    /// at such a yield, in the middle of a burst, and keeps it until it
+    /// sleeps or the scheduler's next tick: the rest of the burst waits. So
+    /// a spinning thread rings once the burst is over (after
+    /// [`SPINNING_BELL_QUIET`] without work) or once a message has waited
+    /// [`BELL_OVERDUE`]. Blocking and hybrid threads ring after every round
+    /// (for hybrid, ringing only as it blocks was measured: faster on the
+    /// corrected stream, slower for consumers correcting locally, whose
+    /// aim it then missed; `benches/README.md`, ninth session). In ordered
+    /// serving the corrected frames come from the calibration thread: it is
+    /// rung at once. Whatever the policy, a thread that blocks has rung
+    /// first.
     fn after(config: &ServiceConfig, idle: Option<Duration>, unrung_for: Option<Duration>) -> RoundEnd {
         let block = idle.is_some_and(|idle| match config.wake {
             WakePolicy::Spinning => false,
@@ -420,9 +423,10 @@ impl RoundEnd {
             WakePolicy::Hybrid { spin_us } => idle >= Duration::from_micros(spin_us),
         });
         let quiet = match (config.serving, config.wake) {
-            (Serving::Ordered, _) | (_, WakePolicy::Blocking) => true,
-            (_, WakePolicy::Spinning) => idle.is_some_and(|idle| idle >= SPINNING_BELL_QUIET),
-            (_, WakePolicy::Hybrid { .. }) => block,
+            (Serving::Immediate, WakePolicy::Spinning) => {
+                idle.is_some_and(|idle| idle >= SPINNING_BELL_QUIET)
+            }
+            _ => true,
         };
         let ring = unrung_for.is_some_and(|waited| quiet || waited >= BELL_OVERDUE);
         RoundEnd { ring, block }
@@ -430,13 +434,13 @@ impl RoundEnd {
 }
 
 /// How long a spinning IPC thread finds no work before it wakes the
-/// calibration thread ([`RoundEnd::after`]): the service's default hybrid
-/// spin, longer than the gaps within a burst (a publisher's tick of 64
+/// calibration thread ([`RoundEnd::after`]): as long as the service's
+/// default hybrid spin, and longer than the gaps within a burst (a publisher's tick of 64
 /// users is sent in about 180 µs).
 const SPINNING_BELL_QUIET: Duration = Duration::from_micros(200);
 
 /// The longest the calibration thread is left unwoken with forwarded work
-/// while a polling IPC thread is never idle long enough to ring (a stream
+/// while a spinning IPC thread is never idle long enough to ring (a stream
 /// flat out): labels and refits lag the frames by about this much at most.
 const BELL_OVERDUE: Duration = Duration::from_millis(2);
 
@@ -601,7 +605,7 @@ mod tests {
     proptest! {
         /// The bell's rules (`RoundEnd::after`): a thread never blocks with
         /// unannounced work (the calibration thread would wait for its
-        /// 20 ms timeout), a polling thread never rings within a burst
+        /// 20 ms timeout), a spinning thread never rings within a burst
         /// unless a message is overdue, and nothing is rung for nothing.
         #[test]
         fn a_round_rings_before_it_blocks_and_not_within_a_burst(
@@ -628,12 +632,11 @@ mod tests {
                 None => prop_assert!(!end.ring, "rang for nothing"),
                 Some(waited) if waited >= BELL_OVERDUE => prop_assert!(end.ring, "overdue, not rung"),
                 Some(_) => {
-                    let polling = !matches!(wake, WakePolicy::Blocking) && !ordered;
-                    if !polling {
-                        prop_assert!(end.ring, "ordered serving and blocking threads ring at once");
+                    if wake != WakePolicy::Spinning || ordered {
+                        prop_assert!(end.ring, "ordered serving and non-spinning threads ring at once");
                     } else if idle.is_none() {
                         prop_assert!(!end.ring, "rang within a burst");
-                    } else if wake == WakePolicy::Spinning {
+                    } else {
                         prop_assert_eq!(end.ring, idle >= Some(SPINNING_BELL_QUIET));
                     }
                 }
