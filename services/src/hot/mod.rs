@@ -403,10 +403,10 @@ impl RoundEnd {
     /// with the oldest message not yet announced to the calibration thread
     /// forwarded `unrung_for` ago (`None`: nothing unannounced).
     ///
-    /// A spinning thread's consumers spin too and yield their vCPU between
-    /// empty polls; a woken calibration thread queued on that vCPU takes it
-    /// at such a yield, in the middle of a burst, and keeps it until it
-    /// sleeps or the scheduler's next tick: the rest of the burst waits. So
+    /// Consumers that spin yield their vCPU between empty polls; a woken
+    /// calibration thread queued on that vCPU takes it at such a yield, in
+    /// the middle of a burst, and keeps it until it sleeps (or the
+    /// scheduler's next tick): the rest of the burst waits. So
     /// a spinning thread rings once the burst is over (after
     /// [`SPINNING_BELL_QUIET`] without work) or once a message has waited
     /// [`BELL_OVERDUE`]. Blocking and hybrid threads ring after every round
@@ -435,8 +435,8 @@ impl RoundEnd {
 
 /// How long a spinning IPC thread finds no work before it wakes the
 /// calibration thread ([`RoundEnd::after`]): as long as the service's
-/// default hybrid spin, and longer than the gaps within a burst (a publisher's tick of 64
-/// users is sent in about 180 µs).
+/// default hybrid spin, and longer than the gaps within a burst (a
+/// publisher's tick of 64 users is sent in about 180 µs).
 const SPINNING_BELL_QUIET: Duration = Duration::from_micros(200);
 
 /// The longest the calibration thread is left unwoken with forwarded work
