@@ -8,6 +8,11 @@ use gazecal_engine::{ModelChoice, OnlineConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The service's default [`WakePolicy::Hybrid`] spin, in µs: longer than
+/// the gaps within a 30 Hz tick's burst (a publisher's tick of 64 users is
+/// sent in about 180 µs).
+pub const DEFAULT_SPIN_US: u64 = 200;
+
 /// How a waiting thread wakes up when a sample arrives.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "policy")]
@@ -141,7 +146,9 @@ impl Default for ServiceConfig {
             prefix: gazecal_ipc_types::DEFAULT_PREFIX.to_owned(),
             capacity: 64,
             idle_timeout_s: 30.0,
-            wake: WakePolicy::Hybrid { spin_us: 200 },
+            wake: WakePolicy::Hybrid {
+                spin_us: DEFAULT_SPIN_US,
+            },
             background_priority: BackgroundPriority::Idle,
             serving: Serving::Immediate,
             seed: 0,

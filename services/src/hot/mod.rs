@@ -1,7 +1,7 @@
 //! The IPC thread — the hot path. It owns every iceoryx2 port: it receives
-//! gaze frames and context, corrects each frame as it is read (in batches
-//! of up to 16, see `drain_in_batches`) with its user's
-//! latest parameters, publishes the corrected gaze, forwards everything to
+//! gaze frames and context, corrects each frame with its user's latest
+//! parameters as it is read (in batches of up to 16, see
+//! `drain_in_batches`), publishes the corrected gaze, forwards everything to
 //! the calibration thread through a wait-free ring, installs the parameters
 //! that thread sends back, and answers control requests.
 //!
@@ -25,7 +25,7 @@ mod state;
 
 pub use state::{ContextSample, HotState, Installed};
 
-use crate::config::{ServiceConfig, Serving, WakePolicy};
+use crate::config::{ServiceConfig, Serving, WakePolicy, DEFAULT_SPIN_US};
 use crate::doorbell::Doorbell;
 use crate::guard::Rejects;
 use crate::messages::{Inbound, Outbound};
@@ -220,9 +220,10 @@ pub fn run(
     }
     let mut state = HotState::new(config, known, to_calib);
     let limit = config.input.drain_per_round;
-    // When the oldest message not yet announced to the calibration thread
-    // was forwarded (see `RoundEnd::after`).
-    let mut unrung_since: Option<Instant> = None;
+    // The start (`now_ns`) of the round that forwarded the oldest message
+    // not yet announced to the calibration thread (see `RoundEnd::after`);
+    // the round's own clock reading, so the bell adds none.
+    let mut unrung_since_ns: Option<u64> = None;
     let started = Instant::now();
     let mut last_work = Instant::now();
     let mut last_housekeeping = Instant::now();
@@ -354,16 +355,16 @@ pub fn run(
         // thread sleeps — and, when the IPC thread spins, only once the
         // burst is over (`RoundEnd::after`).
         if state.take_forwarded() {
-            unrung_since.get_or_insert_with(Instant::now);
+            unrung_since_ns.get_or_insert(now_ns);
         }
         let end = RoundEnd::after(
             config,
             (work == 0).then(|| last_work.elapsed()),
-            unrung_since.map(|since| since.elapsed()),
+            unrung_since_ns.map(|since| Duration::from_nanos(now_ns.saturating_sub(since))),
         );
         if end.ring {
             calib_bell.ring(calib_thread);
-            unrung_since = None;
+            unrung_since_ns = None;
         }
         if work > 0 {
             continue;
@@ -390,7 +391,7 @@ pub fn run(
 /// What the IPC thread does at the end of a round: whether it wakes the
 /// calibration thread for what it forwarded, and whether it waits for a
 /// notification or polls again.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy)]
 struct RoundEnd {
     /// Wake the calibration thread (a futex call if it sleeps).
     ring: bool,
@@ -401,15 +402,16 @@ struct RoundEnd {
 impl RoundEnd {
     /// After a round that found no work for `idle` (`None`: it had work),
     /// with the oldest message not yet announced to the calibration thread
-    /// forwarded `unrung_for` ago (`None`: nothing unannounced).
+    /// forwarded in a round that began `unrung_for` before this one
+    /// (`None`: nothing unannounced).
     ///
     /// Consumers that spin yield their vCPU between empty polls; a woken
     /// calibration thread queued on that vCPU takes it at such a yield, in
     /// the middle of a burst, and keeps it until it sleeps (or the
-    /// scheduler's next tick): the rest of the burst waits. So
-    /// a spinning thread rings once the burst is over (after
-    /// [`SPINNING_BELL_QUIET`] without work) or once a message has waited
-    /// [`BELL_OVERDUE`]. Blocking and hybrid threads ring after every round
+    /// scheduler's next tick): the rest of the burst waits. So a spinning
+    /// thread rings once the burst is over (after [`SPINNING_BELL_QUIET`]
+    /// without work) or once a message has waited [`BELL_OVERDUE`] (counted
+    /// in whole rounds). Blocking and hybrid threads ring after every round
     /// (for hybrid, ringing only as it blocks was measured: faster on the
     /// corrected stream, slower for consumers correcting locally, whose
     /// aim it then missed; `benches/README.md`, ninth session). In ordered
@@ -434,10 +436,9 @@ impl RoundEnd {
 }
 
 /// How long a spinning IPC thread finds no work before it wakes the
-/// calibration thread ([`RoundEnd::after`]): as long as the service's
-/// default hybrid spin, and longer than the gaps within a burst (a
-/// publisher's tick of 64 users is sent in about 180 µs).
-const SPINNING_BELL_QUIET: Duration = Duration::from_micros(200);
+/// calibration thread ([`RoundEnd::after`]): the default hybrid spin, for
+/// the same reason (longer than the gaps within a burst).
+const SPINNING_BELL_QUIET: Duration = Duration::from_micros(DEFAULT_SPIN_US);
 
 /// The longest the calibration thread is left unwoken with forwarded work
 /// while a spinning IPC thread is never idle long enough to ring (a stream
@@ -471,9 +472,9 @@ fn drain<T: ContextSample + Copy>(
 /// Receives up to `limit` samples from `subscriber` (`port` names it in an
 /// error) in batches of at most [`BATCH`]: each batch is read into `buffer`
 /// (every sample through `entry`, e.g. to stamp its receive time), then
-/// handed to `handle` whole,
-/// so that the caller's code runs for several samples in a row instead of
-/// alternating with iceoryx2's for each. Returns how many were received
+/// handed to `handle` whole, so that the caller's code runs for several
+/// samples in a row instead of alternating with iceoryx2's for each.
+/// Returns how many were received
 /// and whether the limit was reached before the port was seen empty
 /// (samples may be left). On an error, the samples of the batch being read
 /// are not handled: the IPC thread stops on any error, so nothing is
@@ -645,8 +646,8 @@ mod tests {
     }
 
     /// `drain` reads a port batch by batch (through `drain_in_batches`, as
-    /// the frame loop does): whatever the queue and the
-    /// limit, it must hand over every queued sample once and in order, stop
+    /// the frame loop does): whatever the queue and the limit, it must hand
+    /// over every queued sample once and in order, stop
     /// at the limit, and say that it stopped there exactly when samples may
     /// be left (a batch cut short by the limit is not an empty port).
     #[test]
