@@ -13,7 +13,7 @@
 //! over three arrays the compiler can vectorise.
 
 use crate::geometry::{direction, target_direction, vector_angle, Angles};
-use nalgebra::{Point3, UnitQuaternion};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 /// The VFOA threshold τ, with what the screen compares against it: the
 /// signed squared cosine of τ, computed once instead of for every frame.
@@ -145,7 +145,51 @@ impl TargetPositions {
     /// value more than the margin away means an angle that differs by more
     /// than the ~10⁻¹⁵ rounding moves either the screened value or the
     /// exact distance; so each shortcut gives the exact answer.
+    ///
+    /// The hot path's costliest call (a frame at 64 users screens 64
+    /// targets). Where the CPU has AVX2 it runs compiled for AVX2 (four
+    /// targets per instruction in the screen instead of SSE2's two); the
+    /// operations are the same IEEE ones in the same order (Rust never fuses
+    /// a multiply and an add, nor reorders a sum, on its own), so both give
+    /// the same answer and the same screened values, bit for bit (a test
+    /// compares them).
     pub fn nearest(
+        &mut self,
+        gaze: Angles,
+        eye: &Point3<f64>,
+        head_rot: &UnitQuaternion<f64>,
+        skip: Option<usize>,
+        threshold: &VfoaThreshold,
+    ) -> Option<usize> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { self.nearest_avx2(gaze, eye, head_rot, skip, threshold) };
+        }
+        self.nearest_portable(gaze, eye, head_rot, skip, threshold)
+    }
+
+    /// [`TargetPositions::nearest_portable`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// Only on a CPU that supports AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn nearest_avx2(
+        &mut self,
+        gaze: Angles,
+        eye: &Point3<f64>,
+        head_rot: &UnitQuaternion<f64>,
+        skip: Option<usize>,
+        threshold: &VfoaThreshold,
+    ) -> Option<usize> {
+        self.nearest_portable(gaze, eye, head_rot, skip, threshold)
+    }
+
+    /// [`TargetPositions::nearest`] for any CPU (inlined into the AVX2
+    /// version).
+    #[inline(always)]
+    fn nearest_portable(
         &mut self,
         gaze: Angles,
         eye: &Point3<f64>,
@@ -159,19 +203,8 @@ impl TargetPositions {
         let n = self.len();
         let (xs, ys, zs) = (&self.xs[..n], &self.ys[..n], &self.zs[..n]);
         let screen = &mut self.screen[..n];
-        for (((c, &x), &y), &z) in screen.iter_mut().zip(xs).zip(ys).zip(zs) {
-            let (vx, vy, vz) = (x - eye.x, y - eye.y, z - eye.z);
-            let dot = g.x * vx + g.y * vy + g.z * vz;
-            let s = dot * dot.abs() / (vx * vx + vy * vy + vz * vz);
-            // NaN where the target cannot be screened (a zero or non-finite
-            // vector): such a target is always checked exactly.
-            *c = if s.is_finite() { s } else { f64::NAN };
-        }
         let skip = skip.unwrap_or(usize::MAX);
-        if let Some(c) = screen.get_mut(skip) {
-            *c = f64::NEG_INFINITY;
-        }
-        let (best, unscreened) = best_and_unscreened(screen);
+        let (best, unscreened) = screen_targets(Coordinates { xs, ys, zs }, &g, eye, skip, screen);
         if !unscreened && best < threshold.screen - SCREEN_MARGIN {
             return None;
         }
@@ -216,9 +249,45 @@ impl TargetPositions {
     }
 }
 
+/// Target positions by coordinate, as [`screen_targets`] reads them.
+#[derive(Clone, Copy)]
+struct Coordinates<'a> {
+    xs: &'a [f64],
+    ys: &'a [f64],
+    zs: &'a [f64],
+}
+
+/// Writes every target's signed squared cosine with the world-frame gaze
+/// `g` from `eye` into `screen` (NaN where it cannot be screened, −∞ for
+/// target `skip`); returns the largest value (NaNs ignored) and whether any
+/// is NaN.
+#[inline(always)]
+fn screen_targets(
+    targets: Coordinates<'_>,
+    g: &Vector3<f64>,
+    eye: &Point3<f64>,
+    skip: usize,
+    screen: &mut [f64],
+) -> (f64, bool) {
+    let Coordinates { xs, ys, zs } = targets;
+    for (((c, &x), &y), &z) in screen.iter_mut().zip(xs).zip(ys).zip(zs) {
+        let (vx, vy, vz) = (x - eye.x, y - eye.y, z - eye.z);
+        let dot = g.x * vx + g.y * vy + g.z * vz;
+        let s = dot * dot.abs() / (vx * vx + vy * vy + vz * vz);
+        // NaN where the target cannot be screened (a zero or non-finite
+        // vector): such a target is always checked exactly.
+        *c = if s.is_finite() { s } else { f64::NAN };
+    }
+    if let Some(c) = screen.get_mut(skip) {
+        *c = f64::NEG_INFINITY;
+    }
+    best_and_unscreened(screen)
+}
+
 /// The largest value of `screen` (NaNs ignored; −∞ if none) and whether
 /// any is NaN. Four running maxima, so that the comparisons do not wait on
 /// each other.
+#[inline(always)]
 fn best_and_unscreened(screen: &[f64]) -> (f64, bool) {
     let mut best = [f64::NEG_INFINITY; 4];
     let mut unscreened = false;
@@ -308,6 +377,37 @@ mod tests {
             let fast = stored(&positions).nearest(gaze, &eye, &rot, Some(skipped), &VfoaThreshold::new(threshold));
             let slow = nearest_target_by_definition(gaze, &eye, &rot, &positions, |k| k == skipped, threshold, &mut Vec::new());
             prop_assert_eq!(fast, slow);
+        }
+
+        /// `nearest` as dispatched (AVX2 where the CPU has it) gives the
+        /// portable code's answer and screened values, bit for bit: on
+        /// scenes with near-ties, targets at the eye (NaN) and far away.
+        #[test]
+        fn the_dispatched_vfoa_is_the_portable_one_bit_for_bit(
+            axis in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+            angle in -1.5..1.5f64,
+            positions in proptest::collection::vec(
+                prop_oneof![4 => point(), 1 => Just(Point3::new(0.5, 0.5, 0.5)), 1 => point().prop_map(|p| p * 1e150)],
+                1..70,
+            ),
+            aim in 0..70usize,
+            offset in (-0.05..0.05f64, -0.05..0.05f64),
+            threshold in 0.01..1.2f64,
+            skip in 0..80usize,
+        ) {
+            let rot = UnitQuaternion::from_scaled_axis(
+                nalgebra::Vector3::new(axis.0, axis.1, axis.2).normalize() * angle,
+            );
+            let eye = Point3::new(0.5, 0.5, 0.5);
+            let aimed = target_direction(&eye, &rot, &positions[aim % positions.len()]).unwrap_or(angles(0.0, 0.0));
+            let gaze = aimed + angles(offset.0, offset.1);
+            let tau = VfoaThreshold::new(threshold);
+            let (mut dispatched, mut portable) = (stored(&positions), stored(&positions));
+            let a = dispatched.nearest(gaze, &eye, &rot, Some(skip), &tau);
+            let b = portable.nearest_portable(gaze, &eye, &rot, Some(skip), &tau);
+            prop_assert_eq!(a, b);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&dispatched.screen), bits(&portable.screen));
         }
 
         /// Updates and removals keep each index's position.
