@@ -13,7 +13,7 @@
 //! over three arrays the compiler can vectorise.
 
 use crate::geometry::{direction, target_direction, vector_angle, Angles};
-use nalgebra::{Point3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion};
 
 /// The VFOA threshold τ, with what the screen compares against it: the
 /// signed squared cosine of τ, computed once instead of for every frame.
@@ -147,12 +147,9 @@ impl TargetPositions {
     /// exact distance; so each shortcut gives the exact answer.
     ///
     /// The hot path's costliest call (a frame at 64 users screens 64
-    /// targets). Where the CPU has AVX2 it runs compiled for AVX2 (four
-    /// targets per instruction in the screen instead of SSE2's two); the
-    /// operations are the same IEEE ones in the same order (Rust never fuses
-    /// a multiply and an add, nor reorders a sum, on its own), so both give
-    /// the same answer and the same screened values, bit for bit (a test
-    /// compares them).
+    /// targets): where the CPU has AVX2 it runs a copy compiled for it,
+    /// faster, with the same answer and screened values bit for bit
+    /// (tested).
     pub fn nearest(
         &mut self,
         gaze: Angles,
@@ -169,7 +166,11 @@ impl TargetPositions {
         self.nearest_portable(gaze, eye, head_rot, skip, threshold)
     }
 
-    /// [`TargetPositions::nearest_portable`] compiled for AVX2.
+    /// [`TargetPositions::nearest_portable`] compiled for AVX2 (the screen
+    /// takes four targets per instruction, `vdivpd` on `ymm` registers,
+    /// instead of SSE2's two). The same IEEE operations in the same order
+    /// (Rust neither fuses a multiply and an add nor reorders a sum on its
+    /// own, and the trigonometry calls the same libm), so the same bits.
     ///
     /// # Safety
     /// Only on a CPU that supports AVX2.
@@ -203,8 +204,19 @@ impl TargetPositions {
         let n = self.len();
         let (xs, ys, zs) = (&self.xs[..n], &self.ys[..n], &self.zs[..n]);
         let screen = &mut self.screen[..n];
+        for (((c, &x), &y), &z) in screen.iter_mut().zip(xs).zip(ys).zip(zs) {
+            let (vx, vy, vz) = (x - eye.x, y - eye.y, z - eye.z);
+            let dot = g.x * vx + g.y * vy + g.z * vz;
+            let s = dot * dot.abs() / (vx * vx + vy * vy + vz * vz);
+            // NaN where the target cannot be screened (a zero or non-finite
+            // vector): such a target is always checked exactly.
+            *c = if s.is_finite() { s } else { f64::NAN };
+        }
         let skip = skip.unwrap_or(usize::MAX);
-        let (best, unscreened) = screen_targets(Coordinates { xs, ys, zs }, &g, eye, skip, screen);
+        if let Some(c) = screen.get_mut(skip) {
+            *c = f64::NEG_INFINITY;
+        }
+        let (best, unscreened) = best_and_unscreened(screen);
         if !unscreened && best < threshold.screen - SCREEN_MARGIN {
             return None;
         }
@@ -247,41 +259,6 @@ impl TargetPositions {
         }
         nearest
     }
-}
-
-/// Target positions by coordinate, as [`screen_targets`] reads them.
-#[derive(Clone, Copy)]
-struct Coordinates<'a> {
-    xs: &'a [f64],
-    ys: &'a [f64],
-    zs: &'a [f64],
-}
-
-/// Writes every target's signed squared cosine with the world-frame gaze
-/// `g` from `eye` into `screen` (NaN where it cannot be screened, −∞ for
-/// target `skip`); returns the largest value (NaNs ignored) and whether any
-/// is NaN.
-#[inline(always)]
-fn screen_targets(
-    targets: Coordinates<'_>,
-    g: &Vector3<f64>,
-    eye: &Point3<f64>,
-    skip: usize,
-    screen: &mut [f64],
-) -> (f64, bool) {
-    let Coordinates { xs, ys, zs } = targets;
-    for (((c, &x), &y), &z) in screen.iter_mut().zip(xs).zip(ys).zip(zs) {
-        let (vx, vy, vz) = (x - eye.x, y - eye.y, z - eye.z);
-        let dot = g.x * vx + g.y * vy + g.z * vz;
-        let s = dot * dot.abs() / (vx * vx + vy * vy + vz * vz);
-        // NaN where the target cannot be screened (a zero or non-finite
-        // vector): such a target is always checked exactly.
-        *c = if s.is_finite() { s } else { f64::NAN };
-    }
-    if let Some(c) = screen.get_mut(skip) {
-        *c = f64::NEG_INFINITY;
-    }
-    best_and_unscreened(screen)
 }
 
 /// The largest value of `screen` (NaNs ignored; −∞ if none) and whether
@@ -381,13 +358,23 @@ mod tests {
 
         /// `nearest` as dispatched (AVX2 where the CPU has it) gives the
         /// portable code's answer and screened values, bit for bit: on
-        /// scenes with near-ties, targets at the eye (NaN) and far away.
+        /// scenes with exact and one-ulp ties, targets at the eye (NaN) and
+        /// so far away that their squares overflow (NaN). A real check only
+        /// on an x86-64 CPU with AVX2 (as CI's); elsewhere both sides run
+        /// the same code.
         #[test]
         fn the_dispatched_vfoa_is_the_portable_one_bit_for_bit(
             axis in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
             angle in -1.5..1.5f64,
             positions in proptest::collection::vec(
-                prop_oneof![4 => point(), 1 => Just(Point3::new(0.5, 0.5, 0.5)), 1 => point().prop_map(|p| p * 1e150)],
+                prop_oneof![
+                    8 => point(),
+                    2 => Just(Point3::new(1.0, 0.5, 2.0)),
+                    2 => Just(Point3::new(1.0f64.next_up(), 0.5, 2.0)),
+                    1 => Just(Point3::new(0.5, 0.5, 0.5)),
+                    1 => point().prop_map(|p| p * 1e150),
+                    1 => point().prop_map(|p| p * 1e160),
+                ],
                 1..70,
             ),
             aim in 0..70usize,
@@ -399,7 +386,8 @@ mod tests {
                 nalgebra::Vector3::new(axis.0, axis.1, axis.2).normalize() * angle,
             );
             let eye = Point3::new(0.5, 0.5, 0.5);
-            let aimed = target_direction(&eye, &rot, &positions[aim % positions.len()]).unwrap_or(angles(0.0, 0.0));
+            let aimed = target_direction(&eye, &rot, &positions[aim % positions.len()])
+                .unwrap_or(angles(0.0, 0.0));
             let gaze = aimed + angles(offset.0, offset.1);
             let tau = VfoaThreshold::new(threshold);
             let (mut dispatched, mut portable) = (stored(&positions), stored(&positions));
