@@ -96,7 +96,9 @@ mod tests {
             assert!(started.elapsed() < Duration::from_secs(60), "a wake-up was lost");
             std::thread::sleep(Duration::from_millis(1));
         }
-        let sleeps = consumer.join().map_err(|_| "consumer panicked").unwrap_or(0);
+        let Ok(sleeps) = consumer.join() else {
+            panic!("the consumer thread panicked (see its message above)");
+        };
         assert!(sleeps > 0, "the consumer never slept: the test tested nothing");
     }
 
