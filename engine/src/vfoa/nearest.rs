@@ -360,8 +360,8 @@ mod tests {
         /// portable code's answer and screened values, bit for bit: on
         /// scenes with exact and one-ulp ties, targets at the eye (NaN) and
         /// so far away that their squares overflow (NaN). A real check only
-        /// on an x86-64 CPU with AVX2 (as CI's); elsewhere both sides run
-        /// the same code.
+        /// on an x86-64 CPU with AVX2 (the development VM has it); elsewhere
+        /// both sides run the same code.
         #[test]
         fn the_dispatched_vfoa_is_the_portable_one_bit_for_bit(
             axis in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),

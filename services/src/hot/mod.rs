@@ -474,9 +474,8 @@ fn drain<T: ContextSample + Copy>(
 /// (every sample through `entry`, e.g. to stamp its receive time), then
 /// handed to `handle` whole, so that the caller's code runs for several
 /// samples in a row instead of alternating with iceoryx2's for each.
-/// Returns how many were received
-/// and whether the limit was reached before the port was seen empty
-/// (samples may be left). On an error, the samples of the batch being read
+/// Returns how many were received and whether the limit was reached before
+/// the port was seen empty (samples may be left). On an error, the samples of the batch being read
 /// are not handled: the IPC thread stops on any error, so nothing is
 /// served after them.
 fn drain_in_batches<T: core::fmt::Debug + ZeroCopySend + Copy, U: Copy>(
@@ -647,9 +646,9 @@ mod tests {
 
     /// `drain` reads a port batch by batch (through `drain_in_batches`, as
     /// the frame loop does): whatever the queue and the limit, it must hand
-    /// over every queued sample once and in order, stop
-    /// at the limit, and say that it stopped there exactly when samples may
-    /// be left (a batch cut short by the limit is not an empty port).
+    /// over every queued sample once and in order, stop at the limit, and
+    /// say that it stopped there exactly when samples may be left (a batch
+    /// cut short by the limit is not an empty port).
     #[test]
     fn drain_hands_over_everything_up_to_the_limit_in_order() -> anyhow::Result<()> {
         let node = NodeBuilder::new()
