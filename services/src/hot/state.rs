@@ -55,6 +55,8 @@ pub struct HotState<'a> {
     scene: HotScene,
     /// Target updates left out of a full scene.
     scene_full: WarnEvery,
+    /// Messages the calibration thread's full queue had no room for.
+    queue_full: WarnEvery,
     clock: SessionClock,
     stats: HotStats,
     to_calib: &'a mut rtrb::Producer<Inbound>,
@@ -136,6 +138,7 @@ impl<'a> HotState<'a> {
             known,
             scene: HotScene::with_capacity(config.max_targets),
             scene_full: WarnEvery::new(config.input.log_interval_s),
+            queue_full: WarnEvery::new(config.input.log_interval_s),
             clock: SessionClock::default(),
             stats: HotStats::new(config.input.log_interval_s),
             to_calib,
@@ -153,10 +156,15 @@ impl<'a> HotState<'a> {
         self.stats.published += 1;
     }
 
-    fn forward(&mut self, message: Inbound) {
+    /// Queues `message` for the calibration thread at `now_ns`, or counts
+    /// and warns that its queue is full.
+    fn forward(&mut self, message: Inbound, now_ns: u64) {
         match self.to_calib.push(message) {
             Ok(()) => self.forwarded = true,
-            Err(_) => self.stats.ring_full += 1,
+            Err(_) => {
+                self.stats.ring_full += 1;
+                warn_queue_full(&mut self.queue_full, now_ns);
+            }
         }
     }
 
@@ -196,7 +204,7 @@ impl<'a> HotState<'a> {
         if let Ok(code) = mark.stream() {
             self.clock.advance(code, mark.t, now_ns);
         }
-        self.forward(Inbound::Watermark(mark));
+        self.forward(Inbound::Watermark(mark), now_ns);
     }
 
     /// A context sample read at `now_ns`: validated and guarded (a refused
@@ -220,7 +228,7 @@ impl<'a> HotState<'a> {
         if let Some(update) = payload.as_target() {
             self.apply_target(update, now_ns);
         }
-        self.forward(payload.inbound());
+        self.forward(payload.inbound(), now_ns);
     }
 
     fn apply_target(&mut self, update: &TargetUpdate, now_ns: u64) {
@@ -279,10 +287,13 @@ impl<'a> HotState<'a> {
                     gate: UserGate::default(),
                 };
                 tracing::info!(user = %frame.user, slot = slot.index, "user joined");
-                self.forward(Inbound::Joined {
-                    slot,
-                    user: frame.user,
-                });
+                self.forward(
+                    Inbound::Joined {
+                        slot,
+                        user: frame.user,
+                    },
+                    receive_ns,
+                );
                 slot
             }
             Lookup::Refused => {
@@ -323,11 +334,14 @@ impl<'a> HotState<'a> {
             }
             out
         });
-        self.forward(Inbound::Frame {
-            frame,
-            slot,
+        self.forward(
+            Inbound::Frame {
+                frame,
+                slot,
+                receive_ns,
+            },
             receive_ns,
-        });
+        );
         out
     }
 
@@ -360,8 +374,10 @@ impl<'a> HotState<'a> {
             to_calib,
             stats,
             forwarded,
+            queue_full,
             ..
         } = self;
+        let now_ns = monotonic_ns();
         let mut any = false;
         registry.expire(now, |slot, key| {
             let user = Id::from_bytes(key);
@@ -372,7 +388,10 @@ impl<'a> HotState<'a> {
             }
             match to_calib.push(Inbound::Left { slot, user }) {
                 Ok(()) => *forwarded = true,
-                Err(_) => stats.ring_full += 1,
+                Err(_) => {
+                    stats.ring_full += 1;
+                    warn_queue_full(queue_full, now_ns);
+                }
             }
             any = true;
         });
@@ -444,7 +463,7 @@ impl<'a> HotState<'a> {
             ControlOp::DeleteUser => {
                 self.known.remove(request.user.as_bytes());
                 // The user may be stored without being served: always forwarded.
-                self.forward(Inbound::Control(*request));
+                self.forward(Inbound::Control(*request), monotonic_ns());
                 let mut r = ControlResponse::reply(request, Status::Ok);
                 r.set_message("forgotten from memory and the calibration store");
                 r
@@ -455,11 +474,79 @@ impl<'a> HotState<'a> {
                 if !known {
                     return ControlResponse::reply(request, Status::UnknownUser);
                 }
-                self.forward(Inbound::Control(*request));
+                self.forward(Inbound::Control(*request), monotonic_ns());
                 let mut r = ControlResponse::reply(request, Status::Ok);
                 r.set_message("applied from the next frame on");
                 r
             }
         }
+    }
+}
+
+/// Notes a message dropped at `now_ns` because the calibration thread's
+/// queue was full, and warns at most every `log_interval_s`: calibration
+/// misses it, serving goes on.
+fn warn_queue_full(warnings: &mut WarnEvery, now_ns: u64) {
+    if let Some(dropped) = warnings.note(now_ns) {
+        tracing::warn!(
+            dropped,
+            queue = crate::RING,
+            "the calibration thread is behind: messages for it were dropped, so labels and refits miss them (corrected gaze is still served); if the machine is saturated, a background_priority of \"low\" gives calibration a share"
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(user: &str, t: f64, sequence: u64) -> GazeFrame {
+        GazeFrame {
+            t,
+            source_timestamp_ns: 0,
+            sequence,
+            user: Id::new(user).unwrap(),
+            eye: [0.0, 1.2, 0.0],
+            head_rot: [1.0, 0.0, 0.0, 0.0],
+            gaze: [0.1, -0.05],
+            head: [0.0, 0.0],
+            flags: 0,
+            reserved: 0,
+        }
+    }
+
+    /// A calibration thread that has fallen behind (its queue full) costs
+    /// calibration the messages that find no room, counted, and nothing
+    /// else: every frame is still corrected and served, and what was queued
+    /// is the oldest input, in order.
+    #[test]
+    fn a_full_calibration_queue_drops_messages_not_frames() {
+        let config = ServiceConfig::default();
+        let (mut to_calib, mut from_hot) = rtrb::RingBuffer::new(8);
+        let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
+        let mut served = 0;
+        for tick in 0..5u64 {
+            for user in ["a", "b", "c"] {
+                let f = frame(user, tick as f64 / 30.0, tick);
+                served += usize::from(state.frame(f, monotonic_ns(), 0.0).is_some());
+            }
+        }
+        assert_eq!(served, 15, "every frame is served");
+        // 3 joins and 15 frames, 8 of them queued.
+        assert_eq!(state.stats().ring_full, 3 + 15 - 8);
+        assert!(state.take_forwarded());
+        drop(state);
+        let mut queued = Vec::new();
+        while let Ok(message) = from_hot.pop() {
+            queued.push(match message {
+                Inbound::Joined { user, .. } => format!("joined {user}"),
+                Inbound::Frame { frame, .. } => format!("{} {}", frame.user, frame.sequence),
+                other => format!("{other:?}"),
+            });
+        }
+        assert_eq!(
+            queued,
+            ["joined a", "a 0", "joined b", "b 0", "joined c", "c 0", "a 1", "b 1"]
+        );
     }
 }
