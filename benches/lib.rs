@@ -6,6 +6,11 @@
 //! numpy port would be — every proposal builds its subset, fits it with the
 //! general least-squares routine, computes every residual and sorts them for
 //! the weighted median.
+//!
+//! [`tick`] is the IPC thread's 64-user tick that the `hot_tick` bench and
+//! the `tick_after_sleep` binary time.
+
+pub mod tick;
 
 use gazecal_engine::median::weighted_median_by_sorting;
 use gazecal_engine::robust::fit_least_squares;

@@ -220,6 +220,11 @@ struct Row {
     max_params_generation: u64,
     service_cpu_percent: Option<f64>,
     calib_thread_cpu_percent: Option<f64>,
+    /// CPU time of the middle process's threads other than the calibration thread (the
+    /// service's IPC thread, the relay's or the sink's), in µs per measured frame: the work a
+    /// frame and its context cost there, to the nanosecond (`schedstat`), where the CPU
+    /// percentages count 10 ms ticks.
+    middle_cpu_us_per_frame: Option<f64>,
     seconds: f64,
     spinning: String,
 }
@@ -422,7 +427,7 @@ fn print_table(doc: &Document, took: Duration) {
         took.as_secs_f64()
     );
     println!(
-        "{:<17} {:<9} {:>5} {:>8} {:>7} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>6} {:>6} {:>6} {:>6}",
+        "{:<17} {:<9} {:>5} {:>8} {:>7} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>6} {:>6} {:>6} {:>6} {:>7}",
         "path",
         "wake",
         "users",
@@ -437,12 +442,13 @@ fn print_table(doc: &Document, took: Duration) {
         "lost",
         "calib",
         "cpu%",
-        "c-thr%"
+        "c-thr%",
+        "µs/fr"
     );
     let opt = |x: Option<f64>| x.map_or("-".to_owned(), |v| format!("{v:.1}"));
     for r in &doc.rows {
         println!(
-            "{:<17} {:<9} {:>5} {:>8} {:>7} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8} {:>8} {:>6} {:>6.2} {:>6} {:>6}",
+            "{:<17} {:<9} {:>5} {:>8} {:>7} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8} {:>8} {:>6} {:>6.2} {:>6} {:>6} {:>7}",
             r.path.name(),
             r.wake.name(),
             r.users,
@@ -458,6 +464,7 @@ fn print_table(doc: &Document, took: Duration) {
             r.calibrated_share,
             opt(r.service_cpu_percent),
             opt(r.calib_thread_cpu_percent),
+            r.middle_cpu_us_per_frame.map_or("-".to_owned(), |v| format!("{v:.2}")),
         );
     }
     println!(
@@ -568,6 +575,21 @@ fn cpu_seconds(pid: u32) -> Option<(f64, f64)> {
     Some((all, calib))
 }
 
+/// CPU time of a process's threads other than its calibration thread, ns (the first field of
+/// each thread's `schedstat`).
+fn serving_cpu_ns(pid: u32) -> Option<u64> {
+    let mut total = 0;
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).ok()?.flatten() {
+        let dir = task.path();
+        if read(&dir.join("comm").to_string_lossy()).trim() == "gazecal-calib" {
+            continue;
+        }
+        let schedstat = read(&dir.join("schedstat").to_string_lossy());
+        total += schedstat.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
+}
+
 /// utime + stime from a `stat` file, seconds.
 fn stat_seconds(path: &str) -> Option<f64> {
     let stat = read(path);
@@ -642,12 +664,15 @@ fn run_processes(spec: &Spec) -> Result<Row> {
         None
     };
     let service_pid = middle.as_ref().filter(|_| spec.path.has_service()).map(Proc::pid);
+    let middle_pid = middle.as_ref().map(Proc::pid);
     let mut estimator = Proc::start("estimator", spec)?;
     estimator.expect("START")?;
     estimator.expect("MEASURE")?;
+    let middle_ns0 = middle_pid.and_then(serving_cpu_ns);
     let (cpu0, t0) = (service_pid.and_then(cpu_seconds), Instant::now());
     let end: EstimatorReport = serde_json::from_str(&estimator.expect("END")?)?;
     let (cpu1, t1) = (service_pid.and_then(cpu_seconds), Instant::now());
+    let middle_ns1 = middle_pid.and_then(serving_cpu_ns);
     let result: ConsumerReport = serde_json::from_str(&consumer.expect("RESULT")?)?;
     estimator.stop(Duration::from_secs(5))?;
     consumer.stop(Duration::from_secs(5))?;
@@ -658,6 +683,12 @@ fn run_processes(spec: &Spec) -> Result<Row> {
     let (service_cpu_percent, calib_cpu_percent) = match (cpu0, cpu1) {
         (Some(a), Some(b)) => (Some(percent(a.0, b.0)), Some(percent(a.1, b.1))),
         _ => (None, None),
+    };
+    let middle_cpu_us_per_frame = match (middle_ns0, middle_ns1) {
+        (Some(a), Some(b)) if result.measured > 0 => {
+            Some((b.saturating_sub(a) as f64 / result.measured as f64 / 10.0).round() / 100.0)
+        }
+        _ => None,
     };
     let _ = std::io::stderr().flush();
     Ok(Row {
@@ -681,6 +712,7 @@ fn run_processes(spec: &Spec) -> Result<Row> {
         max_params_generation: result.max_params_generation,
         service_cpu_percent,
         calib_thread_cpu_percent: calib_cpu_percent,
+        middle_cpu_us_per_frame,
         seconds: (end.seconds * 100.0).round() / 100.0,
         spinning: spec.spinning(),
     })
