@@ -33,8 +33,8 @@ use std::time::{Duration, Instant};
 #[derive(Debug, Parser)]
 #[command(name = "tick_after_sleep")]
 struct Cli {
-    /// Ticks timed per variant (each variant's first two ticks, which admit the users
-    /// and install half of them a model, are not timed).
+    /// Ticks timed per variant (each variant's first ticks, which admit the users,
+    /// install half of them a model and wrap the queue once, are not timed).
     #[arg(long, default_value_t = 300)]
     ticks: usize,
     /// Milliseconds slept before each tick, comma-separated (33: a 30 Hz service's
@@ -98,6 +98,13 @@ fn main() -> Result<()> {
             .prepare(state)
             .map_err(anyhow::Error::msg)
             .with_context(|| format!("queue {}", v.queue))?;
+        // Untimed ticks until the queue has wrapped once: its memory is
+        // touched page by page, and a first touch is a page fault (≈ 5 a
+        // tick at 128 messages of 176 B), which the live service pays only
+        // in its first seconds.
+        for _ in 0..v.queue.div_ceil(2 * tick::USERS) + 1 {
+            v.ticks.run(state);
+        }
         if cli.reader {
             let Some(mut from_hot) = v.ticks.take_queue() else {
                 bail!("the queue was already handed over");
