@@ -102,12 +102,12 @@ pub struct Summary {
     pub service_exit: String,
 }
 
-/// Buffers the service allocates once at start and fills page by page as records pass
-/// through them (a ring's or a `VecDeque`'s head moves on through the whole buffer): their
-/// pages count in RSS only once touched, so RSS rises up to this bound without anything
-/// growing — within a minute for the inbound ring and the gaze queue, in about 20 minutes
-/// for the outbound ring (parameter updates only, in immediate serving), in hours for the
-/// target and speech queues.
+/// Buffers the service allocates once at start: the two rings between its threads, paged in
+/// at start (`page_in` in `services/src/lib.rs`), and the alignment queues, filled page by
+/// page as records pass through them (a `VecDeque`'s head moves on through the whole
+/// buffer): their pages count in RSS only once touched, so RSS rises up to this bound
+/// without anything growing — within a minute for the gaze queue, in hours for the target
+/// and speech queues.
 #[derive(Debug, Clone, Serialize)]
 pub struct Preallocated {
     /// Messages in each of the two rings between the service's threads (`RING` in
