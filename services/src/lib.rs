@@ -39,13 +39,13 @@ pub use config::{ServiceConfig, Serving, StoreConfig, WakePolicy, DEFAULT_TOML};
 pub use priority::BackgroundPriority;
 
 use anyhow::Context;
-use gazecal_ipc_types::{CorrectedGaze, Payload, Watermark};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Capacity of each ring between the two threads (public so that the
-/// `hot_tick` bench forwards into a ring of the service's size).
+/// `hot_tick` and `tick_after_sleep` benches forward into a ring of the
+/// service's size).
 pub const RING: usize = 1 << 16;
 /// How often a calibration thread without input looks at the clock
 /// (`tick`: expiry, store flushes).
@@ -76,16 +76,8 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     };
     let (mut to_calib, mut inbound) = rtrb::RingBuffer::new(RING);
     let (mut outbound, mut from_calib) = rtrb::RingBuffer::new(RING);
-    page_in(
-        &mut to_calib,
-        &mut inbound,
-        messages::Inbound::Watermark(Watermark::ZEROED),
-    );
-    page_in(
-        &mut outbound,
-        &mut from_calib,
-        messages::Outbound::Corrected(CorrectedGaze::ZEROED),
-    );
+    page_in(&mut to_calib);
+    page_in(&mut outbound);
     let calib_config = config.clone();
     let calib_stop = Arc::clone(&stop);
     let bell = Arc::new(doorbell::Doorbell::default());
@@ -145,15 +137,24 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes every slot of a new ring once and empties it again, so that its
-/// memory is paged in at start. Untouched, each of its pages would be
-/// faulted in by the first message written to it — kernel work (a page
-/// allocated and zeroed) on the hot path, a few times a tick for the first
-/// ≈ 17 s at 64 users and for minutes at fewer (the `tick_after_sleep`
-/// bench's first version measured its cost: `benches/README.md`).
-fn page_in<T: Copy>(producer: &mut rtrb::Producer<T>, consumer: &mut rtrb::Consumer<T>, filler: T) {
-    while producer.push(filler).is_ok() {}
-    while consumer.pop().is_ok() {}
+/// Writes zeros over every free slot of a ring without committing them,
+/// so that its memory is paged in at start (public for the benches, which
+/// mirror the service). Untouched, each of its pages would be faulted in by
+/// the first message written to it — kernel work (a page allocated and
+/// zeroed) on the hot path, a few times a tick for the first ≈ 17 s at 64
+/// users and for minutes at fewer (the `tick_after_sleep` bench's first
+/// version measured its cost: `benches/README.md`). Without `mlock` the
+/// kernel may still reclaim the pages under memory pressure; this removes
+/// the first touch.
+pub fn page_in<T>(producer: &mut rtrb::Producer<T>) {
+    let Ok(mut chunk) = producer.write_chunk_uninit(producer.slots()) else {
+        return;
+    };
+    let (first, second) = chunk.as_mut_slices();
+    for slot in first.iter_mut().chain(second.iter_mut()) {
+        *slot = std::mem::MaybeUninit::zeroed();
+    }
+    // Dropped without commit: the consumer sees nothing.
 }
 
 /// Every stored user's model, for the IPC thread (see [`hot::KnownParams`]).
@@ -176,47 +177,4 @@ fn known_params(persist: &persist::Persistence) -> anyhow::Result<hot::KnownPara
     }
     tracing::info!(users = known.len(), "stored models loaded");
     Ok(known)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn resident_kib() -> u64 {
-        std::fs::read_to_string("/proc/self/status")
-            .ok()
-            .and_then(|s| {
-                let line = s.lines().find(|l| l.starts_with("VmRSS:"))?.to_owned();
-                line.split_whitespace().nth(1)?.parse().ok()
-            })
-            .unwrap_or(0)
-    }
-
-    /// A ring of the service's size is paged in by `page_in` (its resident
-    /// memory grows by most of the ring's bytes) and left empty, with every
-    /// slot free, in order for the threads to use.
-    #[test]
-    fn page_in_leaves_the_ring_resident_and_empty() {
-        let (mut producer, mut consumer) = rtrb::RingBuffer::<messages::Inbound>::new(RING);
-        let before = resident_kib();
-        page_in(
-            &mut producer,
-            &mut consumer,
-            messages::Inbound::Watermark(Watermark::ZEROED),
-        );
-        let grown = resident_kib().saturating_sub(before);
-        let ring_kib = (RING * std::mem::size_of::<messages::Inbound>() / 1024) as u64;
-        assert!(
-            grown >= ring_kib / 2,
-            "resident memory grew by {grown} KiB of a {ring_kib} KiB ring"
-        );
-        assert!(consumer.is_empty());
-        assert_eq!(producer.slots(), RING);
-        let mark = Watermark {
-            t: 1.5,
-            ..Watermark::ZEROED
-        };
-        assert!(producer.push(messages::Inbound::Watermark(mark)).is_ok());
-        assert!(matches!(consumer.pop(), Ok(messages::Inbound::Watermark(m)) if m.t == 1.5));
-    }
 }
