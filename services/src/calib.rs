@@ -61,6 +61,9 @@ pub struct CalibStats {
     pub queue_full: u64,
     /// Records refused because their stream went back in time.
     pub out_of_order: u64,
+    /// Users who joined on a frame, their `Joined` message having been
+    /// dropped by a full queue (or naming another slot).
+    pub joined_by_frame: u64,
     /// Records inconsistent with the session (e.g. an action on an unknown
     /// object).
     pub session_errors: u64,
@@ -164,9 +167,20 @@ impl Calibration {
                 frame,
                 slot,
                 receive_ns,
-            } => self
-                .aligner
-                .push(Stream::Gaze, Item::Frame(frame, slot, receive_ns), now),
+            } => {
+                // The frame's slot is the IPC thread's word: if its `Joined`
+                // was dropped (the queue was full) or came for another slot,
+                // the user joins here, or they would never be given their
+                // parameters.
+                if let Ok(name) = frame.user.as_str() {
+                    if self.slots.get(name) != Some(&slot) {
+                        self.stats.joined_by_frame += 1;
+                        self.joined(name, slot, out);
+                    }
+                }
+                self.aligner
+                    .push(Stream::Gaze, Item::Frame(frame, slot, receive_ns), now)
+            }
             Inbound::Target(u) => self.aligner.push(Stream::Targets, Item::Target(u), now),
             Inbound::Speech(s) if s.speaking == SpeechEvent::STILL_SPEAKING => {
                 self.still_speaking(&s);
@@ -188,13 +202,7 @@ impl Calibration {
             }
             Inbound::Joined { slot, user } => {
                 if let Ok(name) = user.as_str() {
-                    self.slots.insert(name.to_owned(), slot);
-                    // A returning user keeps their calibration (from memory
-                    // or the store): publish it before their frames align.
-                    self.revive(name);
-                    if let Some(cal) = self.calibration_of(name) {
-                        publish_params(cal, name, slot, out);
-                    }
+                    self.joined(name, slot, out);
                 }
                 Ok(())
             }
@@ -220,6 +228,17 @@ impl Calibration {
             tracing::debug!("{e}");
         }
         self.pump(now, out);
+    }
+
+    /// A user given `slot` by the IPC thread. A returning user keeps their
+    /// calibration (from memory or the store): it is published before their
+    /// frames align.
+    fn joined(&mut self, name: &str, slot: SlotRef, out: &mut impl FnMut(Outbound)) {
+        self.slots.insert(name.to_owned(), slot);
+        self.revive(name);
+        if let Some(cal) = self.calibration_of(name) {
+            publish_params(cal, name, slot, out);
+        }
     }
 
     /// Releases what alignment allows at wall time `now` without new input

@@ -7,7 +7,6 @@
 mod common;
 
 use common::simulate;
-use gazecal_clients::convert::{to_payload, Outgoing};
 use gazecal_engine::geometry::angular_distance;
 use gazecal_engine::prior::LabelConfig;
 use gazecal_engine::{angles, ModelChoice};
@@ -15,10 +14,8 @@ use gazecal_eval::data::collect_recording;
 use gazecal_eval::online::run_online;
 use gazecal_eval::protocol::{task_seed, Method, Mode, Row};
 use gazecal_eval::EvalConfig;
-use gazecal_recording::RecordingReader;
 use gazecal_service::calib::Calibration;
-use gazecal_service::messages::{Inbound, Outbound};
-use gazecal_service::registry::{Lookup, Registry};
+use gazecal_service::messages::Outbound;
 use gazecal_service::{ServiceConfig, Serving};
 use gazecal_simulator::Scenario;
 use std::collections::HashMap;
@@ -32,51 +29,13 @@ fn ordered_calibration_equals_eval_online() {
         ..ServiceConfig::default()
     };
     let mut core = Calibration::new(config);
-    let mut registry = Registry::new(64, 1e9);
     let mut live = Vec::new();
     let mut out = |o: Outbound| {
         if let Outbound::Corrected(c) = o {
             live.push(c);
         }
     };
-    for record in RecordingReader::open(&recording).unwrap() {
-        let record = record.unwrap();
-        // Arrival as in a replay at 4× real time: the alignment lag releases
-        // frames while the sparse speech stream is silent.
-        let now = record.t() / 4.0;
-        let Some(payload) = to_payload(&record).unwrap() else {
-            continue;
-        };
-        let message = match payload {
-            Outgoing::Gaze(frame) => {
-                let slot = match registry.lookup(frame.user.as_bytes(), 0.0) {
-                    Lookup::Known(s) => s,
-                    Lookup::Joined(s) => {
-                        core.handle(
-                            Inbound::Joined {
-                                slot: s,
-                                user: frame.user,
-                            },
-                            now,
-                            &mut out,
-                        );
-                        s
-                    }
-                    Lookup::Refused => panic!("capacity"),
-                };
-                Inbound::Frame {
-                    frame,
-                    slot,
-                    receive_ns: 0,
-                }
-            }
-            Outgoing::Target(u) => Inbound::Target(u),
-            Outgoing::Speech(s) => Inbound::Speech(s),
-            Outgoing::Action(a) => Inbound::Action(a),
-        };
-        core.handle(message, now, &mut out);
-    }
-    core.flush(&mut out);
+    common::feed_calibration(&recording, &mut core, &mut out, true);
 
     let eval = EvalConfig {
         mode: Mode::Online,

@@ -122,6 +122,59 @@ pub fn exists(name: &str) -> bool {
     .unwrap_or(false)
 }
 
+/// Feeds `recording` to the calibration thread's state machine in file
+/// order, as the IPC thread would forward it — frames with the slots a
+/// registry of 64 gives their users, arriving at 4× real time (the
+/// alignment lag then releases frames while the sparse speech stream is
+/// silent) — and flushes it at the end. With `send_joins` false every
+/// `Joined` message is dropped, as a full queue between the threads would.
+pub fn feed_calibration(
+    recording: &Path,
+    core: &mut gazecal_service::calib::Calibration,
+    out: &mut impl FnMut(gazecal_service::messages::Outbound),
+    send_joins: bool,
+) {
+    use gazecal_clients::convert::{to_payload, Outgoing};
+    use gazecal_service::messages::Inbound;
+    use gazecal_service::registry::{Lookup, Registry};
+    let mut registry = Registry::new(64, 1e9);
+    for record in gazecal_recording::RecordingReader::open(recording).unwrap() {
+        let record = record.unwrap();
+        let now = record.t() / 4.0;
+        let Some(payload) = to_payload(&record).unwrap() else {
+            continue;
+        };
+        let message = match payload {
+            Outgoing::Gaze(frame) => {
+                let slot = match registry.lookup(frame.user.as_bytes(), 0.0) {
+                    Lookup::Known(s) => s,
+                    Lookup::Joined(s) => {
+                        if send_joins {
+                            let joined = Inbound::Joined {
+                                slot: s,
+                                user: frame.user,
+                            };
+                            core.handle(joined, now, out);
+                        }
+                        s
+                    }
+                    Lookup::Refused => panic!("capacity"),
+                };
+                Inbound::Frame {
+                    frame,
+                    slot,
+                    receive_ns: 0,
+                }
+            }
+            Outgoing::Target(u) => Inbound::Target(u),
+            Outgoing::Speech(s) => Inbound::Speech(s),
+            Outgoing::Action(a) => Inbound::Action(a),
+        };
+        core.handle(message, now, out);
+    }
+    core.flush(out);
+}
+
 /// Simulates `scenario` into `dir/name` and returns the path.
 pub fn simulate(dir: &Path, name: &str, scenario: Scenario, seed: u64, seconds: f64) -> PathBuf {
     let path = dir.join(name);
