@@ -156,15 +156,12 @@ impl<'a> HotState<'a> {
         self.stats.published += 1;
     }
 
-    /// Queues `message` for the calibration thread at `now_ns`, or counts
-    /// and warns that its queue is full.
+    /// Queues `message` for the calibration thread at `now_ns` (see
+    /// [`queue_for_calibration`]).
     fn forward(&mut self, message: Inbound, now_ns: u64) {
-        match self.to_calib.push(message) {
-            Ok(()) => self.forwarded = true,
-            Err(_) => {
-                self.stats.ring_full += 1;
-                warn_queue_full(&mut self.queue_full, now_ns);
-            }
+        let stats = &mut self.stats.ring_full;
+        if queue_for_calibration(self.to_calib, message, stats, &mut self.queue_full, now_ns) {
+            self.forwarded = true;
         }
     }
 
@@ -386,12 +383,9 @@ impl<'a> HotState<'a> {
                 Some(params) => drop(known.insert(key, params)),
                 None => drop(known.remove(&key)),
             }
-            match to_calib.push(Inbound::Left { slot, user }) {
-                Ok(()) => *forwarded = true,
-                Err(_) => {
-                    stats.ring_full += 1;
-                    warn_queue_full(queue_full, now_ns);
-                }
+            let left = Inbound::Left { slot, user };
+            if queue_for_calibration(to_calib, left, &mut stats.ring_full, queue_full, now_ns) {
+                *forwarded = true;
             }
             any = true;
         });
@@ -483,17 +477,29 @@ impl<'a> HotState<'a> {
     }
 }
 
-/// Notes a message dropped at `now_ns` because the calibration thread's
-/// queue was full, and warns at most every `log_interval_s`: calibration
-/// misses it, serving goes on.
-fn warn_queue_full(warnings: &mut WarnEvery, now_ns: u64) {
+/// Queues `message` for the calibration thread; if its queue is full,
+/// counts the message in `lost` and warns at `now_ns`, at most every
+/// `log_interval_s` (`warnings`): calibration misses it, serving goes on.
+/// Returns whether it was queued.
+fn queue_for_calibration(
+    to_calib: &mut rtrb::Producer<Inbound>,
+    message: Inbound,
+    lost: &mut u64,
+    warnings: &mut WarnEvery,
+    now_ns: u64,
+) -> bool {
+    if to_calib.push(message).is_ok() {
+        return true;
+    }
+    *lost += 1;
     if let Some(dropped) = warnings.note(now_ns) {
         tracing::warn!(
             dropped,
-            queue = crate::RING,
+            queue = to_calib.buffer().capacity(),
             "the calibration thread is behind: messages for it were dropped, so labels and refits miss them (corrected gaze is still served); if the machine is saturated, a background_priority of \"low\" gives calibration a share"
         );
     }
+    false
 }
 
 #[cfg(test)]
