@@ -3,8 +3,9 @@
 //! `tick_after_sleep` binary: 64 target updates and 64 gaze frames through
 //! `gazecal_service::hot::HotState` — validation, the input guard, the
 //! registry, the correction, the VFOA among 64 targets and the forwarding to
-//! the calibration thread (its queue drained after each tick, as that thread
-//! would). This is the work the latency bench's relay floor does not do.
+//! the calibration thread's queue ([`Ticks::run`]), which [`Ticks::drain`]
+//! empties as that thread would. This is the work the latency bench's relay
+//! floor does not do.
 //!
 //! Sixteen four-person meetings 20 m apart along x; each person is a target
 //! and looks at the next person of their meeting. Each meeting's table is
@@ -105,13 +106,8 @@ impl Ticks {
         }
     }
 
-    /// One tick through `state`, then the queue drained (unless its end was
-    /// handed over with [`Ticks::take_queue`]): the frames served and the
-    /// users who joined in it.
-    pub fn run(
-        &mut self,
-        state: &mut HotState<'_>,
-    ) -> (usize, Vec<(gazecal_service::registry::SlotRef, Id)>) {
+    /// One tick through `state`: the frames served.
+    pub fn run(&mut self, state: &mut HotState<'_>) -> usize {
         self.n_tick += 1;
         let t = self.n_tick as f64 / 30.0;
         let now_ns = monotonic_ns();
@@ -132,13 +128,20 @@ impl Ticks {
                 published += 1;
             }
         }
+        published
+    }
+
+    /// Empties the queue as the calibration thread would (unless its end
+    /// was handed over with [`Ticks::take_queue`]): the users who joined
+    /// since the last drain.
+    pub fn drain(&mut self) -> Vec<(gazecal_service::registry::SlotRef, Id)> {
         let mut joined = Vec::new();
         while let Some(Ok(message)) = self.from_hot.as_mut().map(rtrb::Consumer::pop) {
             if let Inbound::Joined { slot, user } = message {
                 joined.push((slot, user));
             }
         }
-        (published, joined)
+        joined
     }
 
     /// The queue's consumer end, for a thread that drains it as the
@@ -152,7 +155,8 @@ impl Ticks {
     /// rows where half the users are calibrated. Fails if a frame is not
     /// served or a message is lost.
     pub fn prepare(&mut self, state: &mut HotState<'_>) -> Result<(), String> {
-        let (published, joined) = self.run(state);
+        let published = self.run(state);
+        let joined = self.drain();
         if (published, joined.len()) != (USERS, USERS) {
             return Err(format!(
                 "first tick: {published} frames served, {} joined",
@@ -167,7 +171,8 @@ impl Ticks {
             params.set_rows([[0.95, 0.0, 0.0, 0.0, 0.03], [0.0, 0.9, 0.0, 0.0, -0.02]]);
             let _ = state.install(Outbound::Params { slot, params });
         }
-        let (published, _) = self.run(state);
+        let published = self.run(state);
+        self.drain();
         if published != USERS {
             return Err(format!("second tick: {published} frames served"));
         }

@@ -2,12 +2,11 @@
 //! without its ports: 64 target updates and 64 gaze frames through
 //! `gazecal_service::hot::HotState` — validation, the input guard, the
 //! registry, the correction, the VFOA among 64 targets and the forwarding to
-//! the calibration thread (its ring drained after each tick). This is the
-//! work the latency bench's relay floor does not do, which every frame of a
-//! tick pays at 64 users (`benches/README.md`, "Why path 1 pays for the whole
-//! tick"). Half the users are calibrated, as in the latency bench's rows.
-//! Sixteen four-person meetings 20 m apart along x; each person is a target
-//! and looks at the next person of their meeting. Two scenes:
+//! the calibration thread — then the drain of its queue, timed with the tick
+//! (as before the tick moved to `benches/tick.rs`). This is the work the
+//! latency bench's relay floor does not do, which every frame of a tick pays
+//! at 64 users (`benches/README.md`, "Why path 1 pays for the whole tick").
+//! Half the users are calibrated, as in the latency bench's rows. Two scenes:
 //! `64_users`, each meeting's table 1 cm higher than the one before, and
 //! `64_users_collinear`, every table at the same height, so that half the
 //! viewers (those looking along x) see the same seats of every later
@@ -17,9 +16,10 @@
 //! the first scene with a buffer twice the L2 size written over before
 //! every tick (untimed; meant to empty L1 and L2, not verified with cache
 //! counters, which the VM of the figures does not expose; L3 is not
-//! emptied) and a calibration queue of the service's size. The
-//! scene and the tick are in `benches/tick.rs`; `tick_after_sleep` times
-//! the same tick after the 33 ms sleep of a live 30 Hz service.
+//! emptied) and a calibration queue of the service's size, paged in as the
+//! service's. The scene and the tick are in `benches/tick.rs`;
+//! `tick_after_sleep` times the same tick after the 33 ms sleep of a live
+//! 30 Hz service.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use gazecal_benches::tick::{self, Ticks, USERS};
@@ -63,13 +63,16 @@ fn tick_in(
     };
     let config = tick::config();
     let (mut to_calib, from_hot) = rtrb::RingBuffer::new(queue);
+    // As the service does (a first touch of the queue's pages is a fault).
+    gazecal_service::page_in(&mut to_calib);
     let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
     let mut ticks = Ticks::new(lift, from_hot);
     if let Err(e) = ticks.prepare(&mut state) {
         panic!("{name}: {e}");
     }
     match caches {
-        Caches::Warm => group.bench_function(name, |b| b.iter(|| ticks.run(&mut state))),
+        // A tick and the calibration thread's drain of what it forwarded.
+        Caches::Warm => group.bench_function(name, |b| b.iter(|| (ticks.run(&mut state), ticks.drain()))),
         Caches::Cold => {
             let mut evict = vec![0u64; EVICT_BYTES / 8];
             let mut round = 0u64;
@@ -80,7 +83,7 @@ fn tick_in(
                         evict.iter_mut().for_each(|w| *w = w.wrapping_add(round));
                         black_box(&evict);
                     },
-                    |()| ticks.run(&mut state),
+                    |()| (ticks.run(&mut state), ticks.drain()),
                     BatchSize::PerIteration,
                 )
             })

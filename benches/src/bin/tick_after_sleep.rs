@@ -25,16 +25,17 @@ use std::time::{Duration, Instant};
 /// sleep, for each sleep length and calibration-queue size, alternating.
 ///
 /// Criterion's `hot_tick` runs ticks back to back, with warm caches and
-/// predictors. A live service sleeps about 33 ms between 30 Hz ticks, and its
-/// IPC thread's tick costs it two to three times as much: this shows how much of
-/// that the sleep alone explains. The queue size matters in-process because each
-/// forwarded message is written to the next part of the queue: the larger the
-/// queue, the longer since that memory was touched.
+/// predictors. A live service sleeps about 33 ms between 30 Hz ticks, and its IPC
+/// thread spends 3.5-4.3 times criterion's figure more than a relay doing nothing:
+/// this shows how much of that the sleep alone explains. Each queue is paged in
+/// first, as the service's are; the queue size is the other variable because every
+/// forwarded message goes to the next part of the queue (with the service's 65 536
+/// messages, memory last written about 500 ticks before).
 #[derive(Debug, Parser)]
 #[command(name = "tick_after_sleep")]
 struct Cli {
-    /// Ticks timed per variant (each variant's first ticks, which admit the users,
-    /// install half of them a model and wrap the queue once, are not timed).
+    /// Ticks timed per variant (each variant's first two ticks, which admit the users
+    /// and install half of them a model, are not timed).
     #[arg(long, default_value_t = 300)]
     ticks: usize,
     /// Milliseconds slept before each tick, comma-separated (33: a 30 Hz service's
@@ -48,7 +49,7 @@ struct Cli {
     #[arg(long, default_value_t = 0.01)]
     lift: f64,
     /// Drain each queue on a thread of its own, woken after each tick as the service's
-    /// calibration thread is (otherwise the ticking thread drains it, untimed).
+    /// calibration thread is (otherwise the ticking thread drains it after the timing).
     #[arg(long)]
     reader: bool,
 }
@@ -67,10 +68,11 @@ fn main() -> Result<()> {
     if cli.sleeps_ms.is_empty() || cli.queues.is_empty() || cli.ticks == 0 {
         bail!("--sleeps-ms, --queues and --ticks must not be empty or zero");
     }
-    if let Some(q) = cli.queues.iter().find(|&&q| q < 2 * tick::USERS + 8) {
+    // The first tick queues a join, an update and a frame per user.
+    if let Some(q) = cli.queues.iter().find(|&&q| q < 3 * tick::USERS) {
         bail!(
-            "--queues: {q} cannot hold a tick's messages ({} and more)",
-            2 * tick::USERS
+            "--queues: {q} cannot hold the first tick's {} messages",
+            3 * tick::USERS
         );
     }
     let config = tick::config();
@@ -78,7 +80,10 @@ fn main() -> Result<()> {
     let (mut variants, mut producers) = (Vec::new(), Vec::new());
     for &sleep_ms in &cli.sleeps_ms {
         for &queue in &cli.queues {
-            let (to_calib, from_hot) = rtrb::RingBuffer::new(queue);
+            let (mut to_calib, from_hot) = rtrb::RingBuffer::new(queue);
+            // As the service does: a first touch of a page is a fault (≈ 5 a
+            // tick), which this bench's first version timed by mistake.
+            gazecal_service::page_in(&mut to_calib);
             producers.push(to_calib);
             variants.push(Variant {
                 sleep: Duration::from_millis(sleep_ms),
@@ -98,13 +103,6 @@ fn main() -> Result<()> {
             .prepare(state)
             .map_err(anyhow::Error::msg)
             .with_context(|| format!("queue {}", v.queue))?;
-        // Untimed ticks until the queue has wrapped once: its memory is
-        // touched page by page, and a first touch is a page fault (≈ 5 a
-        // tick at 128 messages of 176 B), which the live service pays only
-        // in its first seconds.
-        for _ in 0..v.queue.div_ceil(2 * tick::USERS) + 1 {
-            v.ticks.run(state);
-        }
         if cli.reader {
             let Some(mut from_hot) = v.ticks.take_queue() else {
                 bail!("the queue was already handed over");
@@ -126,10 +124,11 @@ fn main() -> Result<()> {
         for (state, v) in states.iter_mut().zip(&mut variants) {
             std::thread::sleep(v.sleep);
             let t0 = Instant::now();
-            let (served, _) = v.ticks.run(state);
+            let served = v.ticks.run(state);
             let ns = t0.elapsed().as_nanos() as u64;
-            if let Some(reader) = &v.reader {
-                reader.thread().unpark();
+            match &v.reader {
+                Some(reader) => reader.thread().unpark(),
+                None => drop(v.ticks.drain()),
             }
             if served != tick::USERS {
                 bail!("tick {n}: {served} of {} frames served", tick::USERS);

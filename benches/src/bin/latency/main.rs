@@ -221,9 +221,9 @@ struct Row {
     service_cpu_percent: Option<f64>,
     calib_thread_cpu_percent: Option<f64>,
     /// CPU time of the middle process's threads other than the calibration thread (the
-    /// service's IPC thread, the relay's or the sink's), in µs per measured frame: the work a
-    /// frame and its context cost there, to the nanosecond (`schedstat`), where the CPU
-    /// percentages count 10 ms ticks.
+    /// service's IPC thread, and its store's writer when `--service-config` turns the store on;
+    /// the relay's or the sink's), in µs per measured frame: the work a frame and its context
+    /// cost there, to the nanosecond (`schedstat`), where the CPU percentages count 10 ms ticks.
     middle_cpu_us_per_frame: Option<f64>,
     seconds: f64,
     spinning: String,
@@ -584,8 +584,15 @@ fn serving_cpu_ns(pid: u32) -> Option<u64> {
         if read(&dir.join("comm").to_string_lossy()).trim() == "gazecal-calib" {
             continue;
         }
+        // A thread that exited meanwhile has no schedstat any more: skipped.
         let schedstat = read(&dir.join("schedstat").to_string_lossy());
-        total += schedstat.split_whitespace().next()?.parse::<u64>().ok()?;
+        if let Some(ns) = schedstat
+            .split_whitespace()
+            .next()
+            .and_then(|f| f.parse::<u64>().ok())
+        {
+            total += ns;
+        }
     }
     Some(total)
 }

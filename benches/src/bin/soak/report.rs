@@ -535,7 +535,7 @@ pub fn print_report(report: &Report, json: bool) -> Result<()> {
     let p = &report.preallocated;
     writeln!(
         text,
-        "preallocated, touched as records pass: 2 rings × {} messages ({} + {} B) and {STREAMS} alignment queues of {} records ({} B) = {:.1} MiB; a labeller's history {:.1} KiB per user",
+        "preallocated: 2 rings × {} messages ({} + {} B, paged in at start) and {STREAMS} alignment queues of {} records ({} B, touched as records pass) = {:.1} MiB; a labeller's history {:.1} KiB per user",
         p.ring_capacity, p.inbound_bytes, p.outbound_bytes, p.align_capacity, p.item_bytes, p.rings_and_queues_mib, p.labeller_history_kib
     )?;
     for (name, ok) in &report.verdicts {
