@@ -39,8 +39,7 @@ fn ring_resident(producer: &mut rtrb::Producer<Inbound>) -> (usize, usize) {
         let (r, p) = resident_pages(b.as_ptr().cast(), b.len() * size);
         (resident, pages) = (resident + r, pages + p);
     }
-    // Dropped without commit: nothing is written.
-    drop(chunk);
+    // The chunk goes out of scope uncommitted: the ring stays empty.
     (resident, pages)
 }
 

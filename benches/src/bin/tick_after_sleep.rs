@@ -29,8 +29,10 @@ use std::time::{Duration, Instant};
 /// thread spends 3.5-4.3 times criterion's figure more than a relay doing nothing:
 /// this shows how much of that the sleep alone explains. Each queue is paged in
 /// first, as the service's are; the queue size is the other variable because every
-/// forwarded message goes to the next part of the queue (with the service's 65 536
-/// messages, memory last written about 500 ticks before).
+/// forwarded message goes to the next part of the queue (in the service, with its
+/// 65 536 messages, memory last written about 500 ticks before; here a run shorter
+/// than 512 ticks never wraps it, so its writes land on memory last written by
+/// `page_in` at start).
 #[derive(Debug, Parser)]
 #[command(name = "tick_after_sleep")]
 struct Cli {
