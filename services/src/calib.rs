@@ -64,6 +64,9 @@ pub struct CalibStats {
     /// Users who joined on a frame, their `Joined` message having been
     /// dropped by a full queue (or naming another slot).
     pub joined_by_frame: u64,
+    /// Users who left when another joined in their slot, their `Left`
+    /// message having been dropped by a full queue.
+    pub left_by_join: u64,
     /// Records inconsistent with the session (e.g. an action on an unknown
     /// object).
     pub session_errors: u64,
@@ -208,10 +211,7 @@ impl Calibration {
             }
             Inbound::Left { user, .. } => {
                 if let Ok(name) = user.as_str() {
-                    self.slots.remove(name);
-                    self.park(name);
-                    // Their frame history is of no use once they left.
-                    self.adapter.release_user(name);
+                    self.left(name);
                 }
                 Ok(())
             }
@@ -232,13 +232,30 @@ impl Calibration {
 
     /// A user given `slot` by the IPC thread. A returning user keeps their
     /// calibration (from memory or the store): it is published before their
-    /// frames align.
+    /// frames align. Another user still holding the slot has left (the IPC
+    /// thread gives a slot out again only then): their `Left` was dropped.
     fn joined(&mut self, name: &str, slot: SlotRef, out: &mut impl FnMut(Outbound)) {
+        let holder = self
+            .slots
+            .iter()
+            .find(|(n, s)| s.index == slot.index && n.as_str() != name);
+        if let Some(holder) = holder.map(|(n, _)| n.clone()) {
+            self.stats.left_by_join += 1;
+            self.left(&holder);
+        }
         self.slots.insert(name.to_owned(), slot);
         self.revive(name);
         if let Some(cal) = self.calibration_of(name) {
             publish_params(cal, name, slot, out);
         }
+    }
+
+    /// A user who left: their calibration is parked in the store and their
+    /// frame history, of no use any more, released.
+    fn left(&mut self, name: &str) {
+        self.slots.remove(name);
+        self.park(name);
+        self.adapter.release_user(name);
     }
 
     /// Releases what alignment allows at wall time `now` without new input
