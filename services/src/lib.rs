@@ -47,6 +47,9 @@ use std::time::{Duration, Instant};
 /// `hot_tick` and `tick_after_sleep` benches forward into a ring of the
 /// service's size).
 pub const RING: usize = 1 << 16;
+/// The calibration thread's name (what `/proc/<pid>/task/*/comm` shows),
+/// by which the latency bench tells its CPU apart.
+pub const CALIB_THREAD: &str = "gazecal-calib";
 /// How often a calibration thread without input looks at the clock
 /// (`tick`: expiry, store flushes).
 const TICK_EVERY: Duration = Duration::from_millis(20);
@@ -83,7 +86,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let bell = Arc::new(doorbell::Doorbell::default());
     let calib_bell = Arc::clone(&bell);
     let calib = std::thread::Builder::new()
-        .name("gazecal-calib".into())
+        .name(CALIB_THREAD.into())
         .spawn(move || {
             calib_config.background_priority.apply_or_warn();
             let mut state = calib::Calibration::with_store(calib_config, persist);

@@ -7,11 +7,8 @@
 mod common;
 
 use gazecal_ipc_types::{GazeFrame, Id};
-use gazecal_service::calib::Calibration;
 use gazecal_service::messages::Inbound;
-use gazecal_service::persist::Persistence;
 use gazecal_service::registry::SlotRef;
-use gazecal_service::{BackgroundPriority, ServiceConfig};
 use std::time::{Duration, Instant};
 
 const USERS: u32 = 40;
@@ -24,8 +21,7 @@ fn frame(user: Id, t: f64) -> GazeFrame {
 fn users_leaving_during_a_store_backlog_are_all_parked_once_it_clears() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("store.sqlite");
-    let persist = Persistence::open(&path, 0o600, None, 1.0, BackgroundPriority::default()).unwrap();
-    let mut core = Calibration::with_store(ServiceConfig::default(), Some(persist));
+    let mut core = common::calibration_with_store(dir.path());
     let mut out = |_| {};
     let users: Vec<(Id, SlotRef)> = (0..USERS)
         .map(|k| {

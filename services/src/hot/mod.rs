@@ -475,9 +475,9 @@ fn drain<T: ContextSample + Copy>(
 /// handed to `handle` whole, so that the caller's code runs for several
 /// samples in a row instead of alternating with iceoryx2's for each.
 /// Returns how many were received and whether the limit was reached before
-/// the port was seen empty (samples may be left). On an error, the samples of the batch being read
-/// are not handled: the IPC thread stops on any error, so nothing is
-/// served after them.
+/// the port was seen empty (samples may be left). On an error, the samples
+/// of the batch being read are not handled: the IPC thread stops on any
+/// error, so nothing is served after them.
 fn drain_in_batches<T: core::fmt::Debug + ZeroCopySend + Copy, U: Copy>(
     subscriber: &Sub<T>,
     port: &'static str,

@@ -122,6 +122,15 @@ pub fn exists(name: &str) -> bool {
     .unwrap_or(false)
 }
 
+/// The calibration thread's state machine with the default configuration
+/// and a store at `dir/store.sqlite`.
+pub fn calibration_with_store(dir: &Path) -> gazecal_service::calib::Calibration {
+    let path = dir.join("store.sqlite");
+    let persist =
+        gazecal_service::persist::Persistence::open(&path, 0o600, None, 1.0, Default::default()).unwrap();
+    gazecal_service::calib::Calibration::with_store(gazecal_service::ServiceConfig::default(), Some(persist))
+}
+
 /// Feeds `recording` to the calibration thread's state machine in file
 /// order, as the IPC thread would forward it — frames with the slots a
 /// registry of 64 gives their users, arriving at 4× real time (the

@@ -560,41 +560,41 @@ impl Drop for Proc {
     }
 }
 
-/// CPU seconds of a process: (all threads, its calibration thread).
-fn cpu_seconds(pid: u32) -> Option<(f64, f64)> {
-    let all = stat_seconds(&format!("/proc/{pid}/stat"))?;
-    let mut calib = 0.0;
-    if let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) {
-        for task in tasks.flatten() {
-            let dir = task.path();
-            if read(&dir.join("comm").to_string_lossy()).trim() == "gazecal-calib" {
-                calib += stat_seconds(&dir.join("stat").to_string_lossy()).unwrap_or(0.0);
-            }
-        }
-    }
-    Some((all, calib))
+/// A process's CPU use so far, read at one moment.
+#[derive(Debug, Clone, Copy)]
+struct CpuSnapshot {
+    /// utime + stime of all its threads, seconds (10 ms ticks).
+    all_s: f64,
+    /// utime + stime of its calibration thread, seconds.
+    calib_s: f64,
+    /// Time on CPU of its other threads, ns (the first field of each thread's `schedstat`).
+    serving_ns: u64,
 }
 
-/// CPU time of a process's threads other than its calibration thread, ns (the first field of
-/// each thread's `schedstat`).
-fn serving_cpu_ns(pid: u32) -> Option<u64> {
-    let mut total = 0;
+/// The CPU use of process `pid`, one pass over its threads. A thread that exited meanwhile has
+/// no files any more: skipped.
+fn cpu_snapshot(pid: u32) -> Option<CpuSnapshot> {
+    let mut snapshot = CpuSnapshot {
+        all_s: stat_seconds(&format!("/proc/{pid}/stat"))?,
+        calib_s: 0.0,
+        serving_ns: 0,
+    };
     for task in std::fs::read_dir(format!("/proc/{pid}/task")).ok()?.flatten() {
         let dir = task.path();
-        if read(&dir.join("comm").to_string_lossy()).trim() == "gazecal-calib" {
+        if read(&dir.join("comm").to_string_lossy()).trim() == gazecal_service::CALIB_THREAD {
+            snapshot.calib_s += stat_seconds(&dir.join("stat").to_string_lossy()).unwrap_or(0.0);
             continue;
         }
-        // A thread that exited meanwhile has no schedstat any more: skipped.
         let schedstat = read(&dir.join("schedstat").to_string_lossy());
         if let Some(ns) = schedstat
             .split_whitespace()
             .next()
             .and_then(|f| f.parse::<u64>().ok())
         {
-            total += ns;
+            snapshot.serving_ns += ns;
         }
     }
-    Some(total)
+    Some(snapshot)
 }
 
 /// utime + stime from a `stat` file, seconds.
@@ -670,16 +670,13 @@ fn run_processes(spec: &Spec) -> Result<Row> {
     } else {
         None
     };
-    let service_pid = middle.as_ref().filter(|_| spec.path.has_service()).map(Proc::pid);
     let middle_pid = middle.as_ref().map(Proc::pid);
     let mut estimator = Proc::start("estimator", spec)?;
     estimator.expect("START")?;
     estimator.expect("MEASURE")?;
-    let middle_ns0 = middle_pid.and_then(serving_cpu_ns);
-    let (cpu0, t0) = (service_pid.and_then(cpu_seconds), Instant::now());
+    let (cpu0, t0) = (middle_pid.and_then(cpu_snapshot), Instant::now());
     let end: EstimatorReport = serde_json::from_str(&estimator.expect("END")?)?;
-    let (cpu1, t1) = (service_pid.and_then(cpu_seconds), Instant::now());
-    let middle_ns1 = middle_pid.and_then(serving_cpu_ns);
+    let (cpu1, t1) = (middle_pid.and_then(cpu_snapshot), Instant::now());
     let result: ConsumerReport = serde_json::from_str(&consumer.expect("RESULT")?)?;
     estimator.stop(Duration::from_secs(5))?;
     consumer.stop(Duration::from_secs(5))?;
@@ -688,12 +685,16 @@ fn run_processes(spec: &Spec) -> Result<Row> {
     }
     let percent = |a: f64, b: f64| ((b - a) / (t1 - t0).as_secs_f64() * 1000.0).round() / 10.0;
     let (service_cpu_percent, calib_cpu_percent) = match (cpu0, cpu1) {
-        (Some(a), Some(b)) => (Some(percent(a.0, b.0)), Some(percent(a.1, b.1))),
+        (Some(a), Some(b)) if spec.path.has_service() => (
+            Some(percent(a.all_s, b.all_s)),
+            Some(percent(a.calib_s, b.calib_s)),
+        ),
         _ => (None, None),
     };
-    let middle_cpu_us_per_frame = match (middle_ns0, middle_ns1) {
+    let middle_cpu_us_per_frame = match (cpu0, cpu1) {
         (Some(a), Some(b)) if result.measured > 0 => {
-            Some((b.saturating_sub(a) as f64 / result.measured as f64 / 10.0).round() / 100.0)
+            let ns = b.serving_ns.saturating_sub(a.serving_ns) as f64;
+            Some((ns / result.measured as f64 / 10.0).round() / 100.0)
         }
         _ => None,
     };

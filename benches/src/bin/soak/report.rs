@@ -110,8 +110,8 @@ pub struct Summary {
 /// and speech queues.
 #[derive(Debug, Clone, Serialize)]
 pub struct Preallocated {
-    /// Messages in each of the two rings between the service's threads (`RING` in
-    /// `services/src/lib.rs`).
+    /// Messages in each of the two rings between the service's threads
+    /// (`gazecal_service::RING`).
     pub ring_capacity: usize,
     /// Size of one message IPC thread → calibration thread.
     pub inbound_bytes: usize,
@@ -131,7 +131,7 @@ pub struct Preallocated {
 pub fn preallocated() -> Preallocated {
     use gazecal_service::{calib::Item, messages};
     let config = gazecal_service::ServiceConfig::default();
-    let ring_capacity = SERVICE_RING;
+    let ring_capacity = gazecal_service::RING;
     let (inbound_bytes, outbound_bytes) = (
         std::mem::size_of::<messages::Inbound>(),
         std::mem::size_of::<messages::Outbound>(),
@@ -151,9 +151,6 @@ pub fn preallocated() -> Preallocated {
             / 1024.0,
     }
 }
-
-/// Capacity of the service's two inter-thread rings (`RING` in `services/src/lib.rs`).
-pub const SERVICE_RING: usize = 1 << 16;
 
 /// Everything a run found (the `--json` document).
 #[derive(Debug, Clone, Serialize)]

@@ -1,19 +1,20 @@
-//! The calibration thread's state machine alone, when messages of the IPC
-//! thread are lost (dropped by a full queue between the threads): users
-//! whose `Joined` was lost join on their first frame, and every parameter
-//! update is published exactly as with the messages; a user whose `Left`
-//! was lost leaves — is parked in the store — when another joins in their
-//! slot.
+//! Messages of the IPC thread lost to a full queue between the service's
+//! threads, without processes: the IPC thread's state drops them, counted,
+//! and serves every frame; the calibration thread's state heals what they
+//! carried — users whose `Joined` was lost join on their first frame, and
+//! every parameter update is published exactly as with the messages; a
+//! user whose `Left` was lost leaves — is parked in the store — when
+//! another joins in their slot.
 
 mod common;
 
 use common::simulate;
-use gazecal_ipc_types::Id;
+use gazecal_ipc_types::{monotonic_ns, Id};
 use gazecal_service::calib::Calibration;
+use gazecal_service::hot::{HotState, KnownParams};
 use gazecal_service::messages::{Inbound, Outbound};
-use gazecal_service::persist::Persistence;
 use gazecal_service::registry::SlotRef;
-use gazecal_service::{BackgroundPriority, ServiceConfig};
+use gazecal_service::ServiceConfig;
 use gazecal_simulator::Scenario;
 
 /// A parameter update: slot, user, model, sample count, generation, rows.
@@ -58,9 +59,7 @@ fn users_whose_join_was_lost_join_on_their_first_frame() {
 #[test]
 fn a_user_whose_leave_was_lost_is_parked_when_their_slot_is_given_out_again() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("store.sqlite");
-    let persist = Persistence::open(&path, 0o600, None, 1.0, BackgroundPriority::default()).unwrap();
-    let mut core = Calibration::with_store(ServiceConfig::default(), Some(persist));
+    let mut core = common::calibration_with_store(dir.path());
     let mut out = |_| {};
     let (a, b) = (Id::new("a").unwrap(), Id::new("b").unwrap());
     let first = SlotRef {
@@ -97,4 +96,39 @@ fn a_user_whose_leave_was_lost_is_parked_when_their_slot_is_given_out_again() {
     );
     let stats = core.stats();
     assert_eq!((stats.left_by_join, stats.parked), (1, 1), "{stats:?}");
+}
+
+/// A calibration thread that has fallen behind (its queue full) costs
+/// calibration the messages that find no room, counted, and nothing else:
+/// every frame is still corrected and served, and what was queued is the
+/// oldest input, in order.
+#[test]
+fn a_full_calibration_queue_drops_messages_not_frames() {
+    let config = ServiceConfig::default();
+    let (mut to_calib, mut from_hot) = rtrb::RingBuffer::new(8);
+    let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
+    let mut served = 0;
+    for tick in 0..5u64 {
+        for user in ["a", "b", "c"] {
+            let f = common::still_frame(Id::new(user).unwrap(), tick as f64 / 30.0, tick);
+            served += usize::from(state.frame(f, monotonic_ns(), 0.0).is_some());
+        }
+    }
+    assert_eq!(served, 15, "every frame is served");
+    // 3 joins and 15 frames, 8 of them queued.
+    assert_eq!(state.stats().ring_full, 3 + 15 - 8);
+    assert!(state.take_forwarded());
+    drop(state);
+    let mut queued = Vec::new();
+    while let Ok(message) = from_hot.pop() {
+        queued.push(match message {
+            Inbound::Joined { user, .. } => format!("joined {user}"),
+            Inbound::Frame { frame, .. } => format!("{} {}", frame.user, frame.sequence),
+            other => format!("{other:?}"),
+        });
+    }
+    assert_eq!(
+        queued,
+        ["joined a", "a 0", "joined b", "b 0", "joined c", "c 0", "a 1", "b 1"]
+    );
 }
