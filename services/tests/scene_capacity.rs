@@ -1,15 +1,20 @@
-//! The configured `max_targets` reaches the real service's hot scene: with
-//! room for two targets, a third is left out of every frame's VFOA (a
-//! frame looking straight at it is an aversion) until another target is
-//! removed, after which the third is taken in and named.
+//! The configured `max_targets` reaches the real service's scenes: with
+//! room for two targets, a third is refused (counted as over capacity) and
+//! left out of every frame's VFOA (a frame looking straight at it is an
+//! aversion) until another target is removed, after which the third is
+//! taken in and named. In both serving modes: the immediate one names the
+//! VFOA from the IPC thread's scene, the ordered one from the calibration
+//! thread's, and the two must hold the same targets.
 
 mod common;
 
 use common::{unique_prefix, Input, ServiceProcess};
+use gazecal_clients::control::ControlClient;
 use gazecal_clients::transport;
 use gazecal_engine::geometry::{head_rotation, target_direction};
 use gazecal_ipc_types::{
-    qos, CorrectedGaze, GazeFrame, Id, Payload, ServiceNames, TargetKind, TargetOp, TargetUpdate, VfoaKind,
+    qos, CorrectedGaze, GazeFrame, Id, Payload, RejectReason, ServiceNames, TargetKind, TargetOp,
+    TargetUpdate, VfoaKind,
 };
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -75,13 +80,23 @@ fn vfoa(c: &CorrectedGaze) -> Option<String> {
 }
 
 #[test]
-fn a_target_beyond_max_targets_is_left_out_of_the_vfoa_until_one_is_removed() {
+fn a_target_beyond_max_targets_is_refused_until_one_is_removed() {
+    beyond_max_targets(&[]);
+}
+
+#[test]
+fn in_ordered_serving_too() {
+    beyond_max_targets(&["--ordered"]);
+}
+
+fn beyond_max_targets(args: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("service.toml");
     std::fs::write(&config, "max_targets = 2\n[wake]\npolicy = \"blocking\"\n").unwrap();
     let prefix = unique_prefix("scene-capacity");
     let names = ServiceNames::new(&prefix).unwrap();
-    let service = ServiceProcess::start(&prefix, &[], Some(&config));
+    let service = ServiceProcess::start(&prefix, args, Some(&config));
+    let mut control = ControlClient::open(&prefix).unwrap();
 
     let node = transport::node("scene-capacity-test").unwrap();
     let subscriber = transport::pub_sub::<CorrectedGaze>(&node, names.corrected(), &qos::CORRECTED)
@@ -128,5 +143,12 @@ fn a_target_beyond_max_targets_is_left_out_of_the_vfoa_until_one_is_removed() {
     assert_eq!(look("a", &mut t), None, "a is gone");
     assert_eq!(look("b", &mut t).as_deref(), Some("b"));
 
+    let stats = control.stats(Duration::from_secs(5)).unwrap();
+    assert_eq!(
+        stats.rejected(RejectReason::OverCapacity),
+        1,
+        "c's first update was refused, and only it: {:?}",
+        stats.rejects
+    );
     assert!(service.stop().success());
 }

@@ -53,8 +53,6 @@ pub struct HotState<'a> {
     slots: Vec<SlotState>,
     known: KnownParams,
     scene: HotScene,
-    /// Target updates left out of a full scene.
-    scene_full: WarnEvery,
     /// Messages the calibration thread's full queue had no room for.
     queue_full: WarnEvery,
     clock: SessionClock,
@@ -137,7 +135,6 @@ impl<'a> HotState<'a> {
             slots: vec![slot; config.capacity],
             known,
             scene: HotScene::with_capacity(config.max_targets),
-            scene_full: WarnEvery::new(config.input.log_interval_s),
             queue_full: WarnEvery::new(config.input.log_interval_s),
             clock: SessionClock::default(),
             stats: HotStats::new(config.input.log_interval_s),
@@ -206,7 +203,10 @@ impl<'a> HotState<'a> {
 
     /// A context sample read at `now_ns`: validated and guarded (a refused
     /// one is counted and dropped), applied to the hot scene if it is a
-    /// target update, and forwarded.
+    /// target update, and forwarded. A new target that does not fit in the
+    /// scene is refused as over capacity and not forwarded either, so that
+    /// the calibration thread's scene (its labels, and the VFOA of ordered
+    /// serving) holds exactly the targets of the served VFOA.
     pub fn context<T: ContextSample + Copy>(&mut self, payload: T, now_ns: u64) {
         self.stats.received += 1;
         if let Err(e) = payload.validate() {
@@ -221,25 +221,24 @@ impl<'a> HotState<'a> {
                 .refuse(r.reason, T::STREAM, Some(payload.id()), &r, now_ns);
             return;
         }
-        self.clock.advance(T::CODE, payload.t(), now_ns);
         if let Some(update) = payload.as_target() {
-            self.apply_target(update, now_ns);
+            if !self.scene.apply(update) {
+                let detail = format_args!(
+                    "the scene holds max_targets = {} targets: a new one is refused until a target is removed (raise max_targets)",
+                    self.config.max_targets
+                );
+                self.stats.rejects.refuse(
+                    RejectReason::OverCapacity,
+                    T::STREAM,
+                    Some(payload.id()),
+                    &detail,
+                    now_ns,
+                );
+                return;
+            }
         }
+        self.clock.advance(T::CODE, payload.t(), now_ns);
         self.forward(payload.inbound(), now_ns);
-    }
-
-    fn apply_target(&mut self, update: &TargetUpdate, now_ns: u64) {
-        if self.scene.apply(update) {
-            return;
-        }
-        if let Some(left_out) = self.scene_full.note(now_ns) {
-            tracing::warn!(
-                target_id = %update.id,
-                left_out,
-                max_targets = self.config.max_targets,
-                "the scene is full: target updates are left out of the VFOA until a target is removed (raise max_targets)"
-            );
-        }
     }
 
     /// A gaze frame received at `receive_ns` (wall time `now` in seconds
