@@ -1,6 +1,6 @@
 //! Serving path 2: raw gaze corrected in the consumer from the published model parameters.
 
-use std::collections::HashMap;
+use foldhash::HashMap;
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::time::Duration;
 
@@ -63,7 +63,7 @@ impl LocalCorrector {
             gaze,
             gaze_listener,
             params_subscriber,
-            params: HashMap::new(),
+            params: HashMap::default(),
             wake,
             invalid: 0,
             node,
@@ -180,8 +180,14 @@ fn poll(
 /// The corrected gaze of `frame` under `params` (identity when `None`), stamped as received at
 /// `receive_ns`; see [`LocalCorrector`] for the fields.
 pub fn correct(frame: &GazeFrame, params: Option<&ModelParams>, receive_ns: u64) -> CorrectedGaze {
-    let identity = ModelParams::identity(frame.user);
-    let p = params.unwrap_or(&identity);
+    let identity;
+    let p = match params {
+        Some(p) => p,
+        None => {
+            identity = ModelParams::identity(frame.user);
+            &identity
+        }
+    };
     let [yaw, pitch] = p.apply(frame.gaze, frame.head);
     let yaw = if (-PI..=PI).contains(&yaw) {
         yaw

@@ -9,7 +9,9 @@
 //! ([`crate::guard`]: times, duplicates, rate limit); a refused one is
 //! counted under its reason and dropped, never forwarded. Per frame it does
 //! a hash lookup in a table sized at start, a 2×2 affine correction, a
-//! VFOA over at most `max_targets` targets and one zero-copy publish: no allocation of
+//! VFOA over at most `max_targets` targets and one zero-copy publish (the
+//! last three only while a process subscribes to the corrected stream:
+//! `HotState::set_watched`): no allocation of
 //! its own (iceoryx2 0.10 boxes a small state per loaned sample and per
 //! wait-set wake-up; `tests/hot_path_allocations.rs` tells the two apart), no
 //! lock, and never a wait for a refit (refits run on the calibration thread,
@@ -62,6 +64,9 @@ pub struct HotStats {
     pub ring_full: u64,
     /// Corrected frames published.
     pub published: u64,
+    /// Frames of immediate serving not corrected because no process
+    /// subscribed to the corrected stream ([`HotState::set_watched`]).
+    pub unwatched: u64,
 }
 
 impl HotStats {
@@ -73,6 +78,7 @@ impl HotStats {
             rejects: Rejects::new(log_interval_s),
             ring_full: 0,
             published: 0,
+            unwatched: 0,
         }
     }
 }
@@ -82,6 +88,8 @@ const MARKS_PER_ROUND: usize = 64;
 
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
 type Pub<T> = Publisher<ipc::Service, T, ()>;
+type CorrectedService =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, CorrectedGaze, ()>;
 
 /// Every port of the service.
 struct Ports {
@@ -93,6 +101,8 @@ struct Ports {
     actions: Sub<ActionEvent>,
     clock: Sub<Watermark>,
     corrected: Pub<CorrectedGaze>,
+    /// The corrected stream's service, for its subscriber count.
+    corrected_service: CorrectedService,
     corrected_event: Notifier<ipc::Service>,
     params: Pub<ModelParams>,
     params_event: Notifier<ipc::Service>,
@@ -176,6 +186,7 @@ impl Ports {
                 .publisher_builder()
                 .create()
                 .context("corrected publisher")?,
+            corrected_service: corrected,
             corrected_event: event(names.corrected())?
                 .notifier_builder()
                 .create()
@@ -289,6 +300,9 @@ pub fn run(
             &mut frames,
             |frame| (frame, monotonic_ns()),
             |batch| {
+                // After the batch was received: a consumer that subscribed
+                // before any of its frames was published is counted.
+                state.set_watched(ports.corrected_service.dynamic_config().number_of_subscribers() > 0);
                 let mut m = 0;
                 for &(frame, receive_ns) in batch {
                     if let Some(out) = state.frame(frame, receive_ns, now) {

@@ -61,6 +61,9 @@ pub struct HotState<'a> {
     /// Whether a message was pushed to the calibration thread since
     /// [`HotState::take_forwarded`].
     forwarded: bool,
+    /// Whether anyone subscribes to the corrected stream (see
+    /// [`HotState::set_watched`]).
+    watched: bool,
 }
 
 /// A context payload: what the guard needs of it and how it is forwarded.
@@ -140,12 +143,25 @@ impl<'a> HotState<'a> {
             stats: HotStats::new(config.input.log_interval_s),
             to_calib,
             forwarded: false,
+            watched: true,
         }
     }
 
     /// What was received, refused, lost and published so far.
     pub fn stats(&self) -> &HotStats {
         &self.stats
+    }
+
+    /// Tells whether any process subscribes to the corrected stream now.
+    /// While none does, immediate serving skips the correction and the
+    /// VFOA of each frame (nobody would read them: consumers that correct
+    /// locally, path 2, need only the parameters) and counts the frame as
+    /// unwatched; the frame is still validated, guarded and forwarded for
+    /// calibration. The IPC thread reads the count before each batch of
+    /// frames it has received, so a frame published after a consumer
+    /// subscribed is always served. True until told otherwise.
+    pub fn set_watched(&mut self, watched: bool) {
+        self.watched = watched;
     }
 
     /// Counts a corrected sample published.
@@ -308,7 +324,9 @@ impl<'a> HotState<'a> {
         state.gate.admit(frame.t, frame.sequence, input);
         let params = state.params;
         self.clock.advance(StreamCode::Gaze, frame.t, receive_ns);
-        let out = (config.serving == Serving::Immediate).then(|| {
+        let serve = config.serving == Serving::Immediate;
+        self.stats.unwatched += u64::from(serve && !self.watched);
+        let out = (serve && self.watched).then(|| {
             let corrected = params.map(|p| p.apply(frame.gaze, frame.head));
             let gaze = to_angles(corrected.unwrap_or(frame.gaze));
             let mut out = corrected_frame(&frame, gaze, receive_ns);

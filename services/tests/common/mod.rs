@@ -54,6 +54,20 @@ impl ServiceProcess {
     /// Starts `gazecal-service` with `args` and waits until its gaze service
     /// exists.
     pub fn start(prefix: &str, args: &[&str], config: Option<&Path>) -> ServiceProcess {
+        Self::spawn(prefix, args, config, None)
+    }
+
+    /// [`ServiceProcess::start`], logging at info level to the file `log`.
+    pub fn start_logging_to(
+        prefix: &str,
+        args: &[&str],
+        config: Option<&Path>,
+        log: &Path,
+    ) -> ServiceProcess {
+        Self::spawn(prefix, args, config, Some(log))
+    }
+
+    fn spawn(prefix: &str, args: &[&str], config: Option<&Path>, log: Option<&Path>) -> ServiceProcess {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_gazecal-service"));
         cmd.args(["--prefix", prefix]).args(args);
         // Tests keep nothing across runs unless they name a store.
@@ -63,10 +77,21 @@ impl ServiceProcess {
         if let Some(config) = config {
             cmd.arg("--config").arg(config);
         }
-        cmd.env(
-            "RUST_LOG",
-            std::env::var("SERVICE_LOG").unwrap_or_else(|_| "warn".into()),
-        );
+        match log {
+            Some(log) => {
+                cmd.env("RUST_LOG", "info").env("NO_COLOR", "1");
+                cmd.stderr(std::fs::File::create(log).expect("create the service log"));
+                cmd.stdout(
+                    std::fs::File::create(log.with_extension("out")).expect("create the service's stdout"),
+                );
+            }
+            None => {
+                cmd.env(
+                    "RUST_LOG",
+                    std::env::var("SERVICE_LOG").unwrap_or_else(|_| "warn".into()),
+                );
+            }
+        }
         let child = cmd.spawn().expect("start gazecal-service");
         let service = ServiceProcess { child };
         let names = gazecal_ipc_types::ServiceNames::new(prefix).unwrap();
