@@ -3,7 +3,7 @@
 //! gazecal's live system is several processes talking over iceoryx2 shared memory: gaze
 //! estimators publish [`GazeFrame`]s, a scene monitor [`TargetUpdate`]s, context detectors
 //! [`SpeechEvent`]s and [`ActionEvent`]s; the calibration service subscribes to all of them and
-//! publishes [`CorrectedGaze`] (corrected gaze + VFOA per frame) and [`ModelParams`] (each user's
+//! publishes [`CorrectedGaze`] (corrected gaze + VFOA per frame, while anyone subscribes) and [`ModelParams`] (each user's
 //! current parameters, so a consumer can correct gaze itself without a second hop), and answers
 //! [`ControlRequest`]s with [`ControlResponse`]s. This crate is the contract between them and
 //! nothing else: no conversions to engine or recording types (those live with the service), only

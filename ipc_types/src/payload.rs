@@ -283,8 +283,7 @@ codes! {
         /// A gaze frame that is not newer than its user's last accepted frame: the same
         /// `sequence`, or a `t` that does not increase.
         Duplicate = 7,
-        /// A frame of a new user while every user slot of the service is taken, or an update of
-        /// a new target while the service's scene holds its configured most targets.
+        /// A frame of a new user while every slot of the service is taken.
         OverCapacity = 8,
         /// A frame beyond its user's rate limit (a flooding source).
         Throttled = 9,

@@ -73,10 +73,11 @@ pub struct ServiceConfig {
     /// VFOA threshold, degrees.
     pub vfoa_threshold_deg: f64,
     /// Most targets (people, objects) the IPC thread tracks at once for the
-    /// VFOA of each frame and for labelling; a new target beyond them is
-    /// refused (counted as over capacity, warned about) until one is
-    /// removed, so that the served VFOA and the calibration see one scene.
-    /// Sized at start.
+    /// VFOA of each frame it corrects (immediate serving); updates of
+    /// further targets are left out of it (warned about) until one is
+    /// removed. It bounds the hot path's work per frame: labels, and the
+    /// VFOA of ordered serving, come from the calibration thread, which
+    /// tracks every target, as `gazecal eval` does. Sized at start.
     pub max_targets: usize,
     /// Records a stream may queue while the others catch up.
     pub align_capacity: usize,
@@ -302,9 +303,9 @@ serving = "immediate"
 seed = 0
 # VFOA threshold, degrees.
 vfoa_threshold_deg = 10.0
-# Most targets (people and objects) tracked at once, for each frame's VFOA
-# and for labelling; a new target beyond them is refused (counted as
-# over_capacity, with a warning) until one is removed.
+# Most targets (people and objects) tracked at once for each frame's VFOA
+# in immediate serving; updates of further targets are left out of it, with
+# a warning (labels and ordered serving use every target).
 max_targets = 128
 # Records a stream may queue while the others catch up, and how long (s) a
 # silent stream may hold the others back.

@@ -4,13 +4,15 @@
 //! target positions, speech and manipulation events over iceoryx2 shared
 //! memory; this service keeps an online calibration per person and serves,
 //! for every input frame, the corrected gaze, its VFOA, the model in use,
-//! the sample count and whether the user is calibrated yet, plus each
-//! user's parameters for consumers that correct locally.
+//! the sample count and whether the user is calibrated yet (while a
+//! process subscribes to that stream), plus each user's parameters for
+//! consumers that correct locally.
 //!
 //! Two threads:
 //! - the **IPC thread** ([`hot`]) owns every port and is the hot path: it
-//!   corrects each frame on arrival with the latest parameters and never
-//!   waits for anything but input;
+//!   corrects each frame on arrival with the latest parameters (in
+//!   immediate serving, while a consumer subscribes) and never waits for
+//!   anything but input;
 //! - the **calibration thread** ([`calib`]) aligns the streams by time
 //!   ([`align`]), runs the same session adapter as `gazecal eval`, the weak
 //!   labellers and one online calibrator per user, refits on schedule and

@@ -61,7 +61,7 @@ impl HotScene {
     }
 
     /// Applies a validated update; when the scene is full, a new target is
-    /// left out (returns false, nothing changed) until another is removed.
+    /// left out (returns false) until another is removed.
     pub fn apply(&mut self, update: &TargetUpdate) -> bool {
         let key = fingerprint(&update.id);
         let index = self.index_of(key, &update.id);

@@ -1,25 +1,22 @@
-//! The configured `max_targets` reaches the real service's scenes: with
-//! room for two targets, a third is refused (counted as over capacity) and
-//! left out of every frame's VFOA (a frame looking straight at it is an
-//! aversion) until another target is removed, after which the third is
-//! taken in and named. In both serving modes: the immediate one names the
-//! VFOA from the IPC thread's scene, the ordered one from the calibration
-//! thread's, and the two must hold the same targets.
+//! The configured `max_targets` bounds the IPC thread's scene and nothing
+//! else. With room for two targets, a third is left out of the VFOA of
+//! every frame the IPC thread corrects (immediate serving: a frame looking
+//! straight at it is an aversion) until another target is removed, after
+//! which the third is taken in and named. It still reaches the calibration
+//! thread, whose scene, like `gazecal eval`'s, has no bound: ordered
+//! serving, whose VFOA that thread names, names the third target from the
+//! start.
 
 mod common;
 
 use common::{unique_prefix, Input, ServiceProcess};
-use gazecal_clients::control::ControlClient;
 use gazecal_clients::transport;
 use gazecal_engine::geometry::{head_rotation, target_direction};
 use gazecal_ipc_types::{
-    qos, CorrectedGaze, GazeFrame, Id, Payload, RejectReason, ServiceNames, TargetKind, TargetOp,
-    TargetUpdate, VfoaKind,
+    qos, CorrectedGaze, GazeFrame, Id, Payload, ServiceNames, TargetKind, TargetOp, TargetUpdate, VfoaKind,
 };
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
 use nalgebra::Point3;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const EYE: [f64; 3] = [0.0, 1.2, 0.0];
 const HEAD: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
@@ -58,53 +55,31 @@ fn looking_at(name: &str, t: f64, sequence: u64) -> GazeFrame {
     frame
 }
 
-/// The corrected sample of the frame with `sequence` (at most 10 s).
-fn corrected(subscriber: &Subscriber<ipc::Service, CorrectedGaze, ()>, sequence: u64) -> CorrectedGaze {
-    let started = Instant::now();
-    loop {
-        while let Some(sample) = subscriber.receive().unwrap() {
-            if sample.sequence == sequence {
-                return *sample;
-            }
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(10),
-            "no corrected sample for frame {sequence}"
-        );
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
 fn vfoa(c: &CorrectedGaze) -> Option<String> {
     (c.vfoa_kind == VfoaKind::Target.code()).then(|| c.vfoa_target.as_str().unwrap_or("?").to_owned())
 }
 
 #[test]
-fn a_target_beyond_max_targets_is_refused_until_one_is_removed() {
-    beyond_max_targets(&[]);
+fn a_target_beyond_max_targets_is_left_out_of_the_vfoa_until_one_is_removed() {
+    beyond_max_targets(false);
 }
 
 #[test]
-fn in_ordered_serving_too() {
-    beyond_max_targets(&["--ordered"]);
+fn ordered_serving_sees_every_target() {
+    beyond_max_targets(true);
 }
 
-fn beyond_max_targets(args: &[&str]) {
+fn beyond_max_targets(ordered: bool) {
+    let args: &[&str] = if ordered { &["--ordered"] } else { &[] };
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("service.toml");
     std::fs::write(&config, "max_targets = 2\n[wake]\npolicy = \"blocking\"\n").unwrap();
     let prefix = unique_prefix("scene-capacity");
     let names = ServiceNames::new(&prefix).unwrap();
     let service = ServiceProcess::start(&prefix, args, Some(&config));
-    let mut control = ControlClient::open(&prefix).unwrap();
 
     let node = transport::node("scene-capacity-test").unwrap();
-    let subscriber = transport::pub_sub::<CorrectedGaze>(&node, names.corrected(), &qos::CORRECTED)
-        .unwrap()
-        .subscriber_builder()
-        .buffer_size(qos::CORRECTED.subscriber_buffer)
-        .create()
-        .unwrap();
+    let subscriber = common::corrected_subscriber(&node, &names);
     let mut targets = Input::<TargetUpdate>::open(&node, names.targets(), &qos::TARGETS);
     let gaze = Input::<GazeFrame>::open(&node, names.gaze(), &qos::GAZE);
     // The service connects new consumers of corrected gaze on its housekeeping round.
@@ -118,7 +93,7 @@ fn beyond_max_targets(args: &[&str]) {
         sequence += 1;
         *t += 0.1;
         gaze.send(looking_at(name, *t, sequence));
-        vfoa(&corrected(&subscriber, sequence))
+        vfoa(&common::corrected_of(&subscriber, sequence).0)
     };
 
     for name in ["a", "b", "c"] {
@@ -127,11 +102,19 @@ fn beyond_max_targets(args: &[&str]) {
     targets.flush();
     assert_eq!(look("a", &mut t).as_deref(), Some("a"));
     assert_eq!(look("b", &mut t).as_deref(), Some("b"));
-    assert_eq!(
-        look("c", &mut t),
-        None,
-        "c did not fit: looking at it is an aversion"
-    );
+    if ordered {
+        assert_eq!(
+            look("c", &mut t).as_deref(),
+            Some("c"),
+            "the calibration thread's scene holds c"
+        );
+    } else {
+        assert_eq!(
+            look("c", &mut t),
+            None,
+            "c did not fit: looking at it is an aversion"
+        );
+    }
 
     targets.send(target("a", t, TargetOp::Remove));
     targets.send(target("c", t, TargetOp::Update));
@@ -143,12 +126,5 @@ fn beyond_max_targets(args: &[&str]) {
     assert_eq!(look("a", &mut t), None, "a is gone");
     assert_eq!(look("b", &mut t).as_deref(), Some("b"));
 
-    let stats = control.stats(Duration::from_secs(5)).unwrap();
-    assert_eq!(
-        stats.rejected(RejectReason::OverCapacity),
-        1,
-        "c's first update was refused, and only it: {:?}",
-        stats.rejects
-    );
     assert!(service.stop().success());
 }

@@ -7,6 +7,7 @@
 mod common;
 
 use common::{unique_prefix, Input, ServiceProcess};
+use gazecal_clients::control::ControlClient;
 use gazecal_clients::transport;
 use gazecal_ipc_types::{monotonic_ns, qos, CorrectedGaze, GazeFrame, Id, ServiceNames};
 use gazecal_service::hot::{HotState, KnownParams};
@@ -55,27 +56,16 @@ fn unwatched_frames_are_not_served_but_forwarded_as_watched_ones() {
     assert_eq!(not_watched, watched, "the calibration sees the same input");
 }
 
-/// The corrected sample of the frame with `sequence` (at most 10 s); frames
-/// sent before the subscriber existed never arrive.
-fn served(subscriber: &Subscriber<ipc::Service, CorrectedGaze, ()>, sequence: u64) -> CorrectedGaze {
-    let started = Instant::now();
-    loop {
-        while let Some(sample) = subscriber.receive().unwrap() {
-            assert!(
-                sample.sequence >= sequence,
-                "frame {} was sent before this consumer subscribed",
-                sample.sequence
-            );
-            if sample.sequence == sequence {
-                return *sample;
-            }
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(10),
-            "frame {sequence}, sent after the consumer subscribed, was not served"
-        );
-        std::thread::sleep(Duration::from_millis(1));
-    }
+/// Waits for the corrected sample of frame `sequence`, sent after
+/// `subscriber` subscribed (which it did after frame `subscribed_at`), and
+/// checks that nothing it read before was sent earlier than that.
+fn served(subscriber: &Subscriber<ipc::Service, CorrectedGaze, ()>, sequence: u64, subscribed_at: u64) {
+    let (sample, before) = common::corrected_of(subscriber, sequence);
+    assert_eq!(sample.sequence, sequence);
+    assert!(
+        before.iter().all(|&s| s > subscribed_at),
+        "frames {before:?} were sent before this consumer subscribed (after frame {subscribed_at})"
+    );
 }
 
 #[test]
@@ -94,28 +84,46 @@ fn a_consumer_is_served_every_frame_sent_after_it_subscribed() {
         gaze.send(common::still_frame(user, *sequence as f64 / 30.0, *sequence));
         *sequence
     };
+    // Every frame sent so far has been received: the service's count of
+    // inbound samples (which counts each control request too) says so.
+    let mut control = ControlClient::open(&prefix).unwrap();
+    let mut requests = 0;
+    let mut wait_until_received = |frames: u64| {
+        let started = Instant::now();
+        loop {
+            requests += 1;
+            let stats = control.stats(Duration::from_secs(5)).unwrap();
+            if stats.received >= frames + requests {
+                return;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(10),
+                "the service received {} samples, not the {frames} frames sent and {requests} requests",
+                stats.received
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
     let rounds = 40;
     let unwatched_sent = rounds * 5;
     for round in 0..rounds {
-        // Unwatched: nobody subscribes.
+        // Unwatched: nobody subscribes. The service has received these
+        // frames before anyone subscribes.
         for _ in 0..5 {
             send(&mut sequence);
         }
+        wait_until_received(sequence);
         // Pauses of every length up to 50 ms, so that whenever the service
         // looks at the subscriber count, some look falls in a pause.
         std::thread::sleep(Duration::from_millis(3 + (round * 17) % 47));
-        let subscriber = transport::pub_sub::<CorrectedGaze>(&node, names.corrected(), &qos::CORRECTED)
-            .unwrap()
-            .subscriber_builder()
-            .buffer_size(qos::CORRECTED.subscriber_buffer)
-            .create()
-            .unwrap();
+        let subscribed_at = sequence;
+        let subscriber = common::corrected_subscriber(&node, &names);
         // Sent at once after subscribing, with no pause for the service to
         // notice: served all the same.
         let first = send(&mut sequence);
         let second = send(&mut sequence);
-        assert_eq!(served(&subscriber, first).sequence, first);
-        assert_eq!(served(&subscriber, second).sequence, second);
+        served(&subscriber, first, subscribed_at);
+        served(&subscriber, second, subscribed_at);
         drop(subscriber);
     }
     assert!(service.stop().success());

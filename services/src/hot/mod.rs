@@ -1,7 +1,8 @@
 //! The IPC thread — the hot path. It owns every iceoryx2 port: it receives
 //! gaze frames and context, corrects each frame with its user's latest
 //! parameters as it is read (in batches of up to 16, see
-//! `drain_in_batches`), publishes the corrected gaze, forwards everything to
+//! `drain_in_batches`; in immediate serving, while a process subscribes to
+//! the corrected stream), publishes the corrected gaze, forwards everything to
 //! the calibration thread through a wait-free ring, installs the parameters
 //! that thread sends back, and answers control requests.
 //!

@@ -53,6 +53,8 @@ pub struct HotState<'a> {
     slots: Vec<SlotState>,
     known: KnownParams,
     scene: HotScene,
+    /// Target updates left out of a full scene.
+    scene_full: WarnEvery,
     /// Messages the calibration thread's full queue had no room for.
     queue_full: WarnEvery,
     clock: SessionClock,
@@ -138,6 +140,7 @@ impl<'a> HotState<'a> {
             slots: vec![slot; config.capacity],
             known,
             scene: HotScene::with_capacity(config.max_targets),
+            scene_full: WarnEvery::new(config.input.log_interval_s),
             queue_full: WarnEvery::new(config.input.log_interval_s),
             clock: SessionClock::default(),
             stats: HotStats::new(config.input.log_interval_s),
@@ -157,10 +160,23 @@ impl<'a> HotState<'a> {
     /// VFOA of each frame (nobody would read them: consumers that correct
     /// locally, path 2, need only the parameters) and counts the frame as
     /// unwatched; the frame is still validated, guarded and forwarded for
-    /// calibration. The IPC thread reads the count before each batch of
-    /// frames it has received, so a frame published after a consumer
-    /// subscribed is always served. True until told otherwise.
+    /// calibration. The IPC thread reads the count after it has received
+    /// each batch of frames and before it handles them, so a frame
+    /// published after a consumer subscribed is served. Ordered serving's
+    /// frames, corrected by the calibration thread, are published either
+    /// way. True until told otherwise.
     pub fn set_watched(&mut self, watched: bool) {
+        if watched != self.watched {
+            if watched {
+                tracing::info!(
+                    "a process subscribes to the corrected stream: frames are corrected and published"
+                );
+            } else {
+                tracing::info!(
+                    "no process subscribes to the corrected stream: frames are calibrated, not corrected"
+                );
+            }
+        }
         self.watched = watched;
     }
 
@@ -219,10 +235,7 @@ impl<'a> HotState<'a> {
 
     /// A context sample read at `now_ns`: validated and guarded (a refused
     /// one is counted and dropped), applied to the hot scene if it is a
-    /// target update, and forwarded. A new target that does not fit in the
-    /// scene is refused as over capacity and not forwarded either, so that
-    /// the calibration thread's scene (its labels, and the VFOA of ordered
-    /// serving) holds exactly the targets of the served VFOA.
+    /// target update, and forwarded.
     pub fn context<T: ContextSample + Copy>(&mut self, payload: T, now_ns: u64) {
         self.stats.received += 1;
         if let Err(e) = payload.validate() {
@@ -237,24 +250,25 @@ impl<'a> HotState<'a> {
                 .refuse(r.reason, T::STREAM, Some(payload.id()), &r, now_ns);
             return;
         }
-        if let Some(update) = payload.as_target() {
-            if !self.scene.apply(update) {
-                let detail = format_args!(
-                    "the scene holds max_targets = {} targets: a new one is refused until a target is removed (raise max_targets)",
-                    self.config.max_targets
-                );
-                self.stats.rejects.refuse(
-                    RejectReason::OverCapacity,
-                    T::STREAM,
-                    Some(payload.id()),
-                    &detail,
-                    now_ns,
-                );
-                return;
-            }
-        }
         self.clock.advance(T::CODE, payload.t(), now_ns);
+        if let Some(update) = payload.as_target() {
+            self.apply_target(update, now_ns);
+        }
         self.forward(payload.inbound(), now_ns);
+    }
+
+    fn apply_target(&mut self, update: &TargetUpdate, now_ns: u64) {
+        if self.scene.apply(update) {
+            return;
+        }
+        if let Some(left_out) = self.scene_full.note(now_ns) {
+            tracing::warn!(
+                target_id = %update.id,
+                left_out,
+                max_targets = self.config.max_targets,
+                "the scene is full: target updates are left out of the VFOA until a target is removed (raise max_targets)"
+            );
+        }
     }
 
     /// A gaze frame received at `receive_ns` (wall time `now` in seconds

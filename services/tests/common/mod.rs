@@ -35,6 +35,44 @@ pub fn still_frame(user: gazecal_ipc_types::Id, t: f64, sequence: u64) -> gazeca
     }
 }
 
+/// A subscriber to the service's corrected stream under `names`, with the
+/// stream's buffer.
+pub fn corrected_subscriber(
+    node: &IpcNode,
+    names: &gazecal_ipc_types::ServiceNames,
+) -> iceoryx2::port::subscriber::Subscriber<ipc::Service, gazecal_ipc_types::CorrectedGaze, ()> {
+    transport::pub_sub::<gazecal_ipc_types::CorrectedGaze>(node, names.corrected(), &qos::CORRECTED)
+        .unwrap()
+        .subscriber_builder()
+        .buffer_size(qos::CORRECTED.subscriber_buffer)
+        .create()
+        .unwrap()
+}
+
+/// Reads `subscriber` until the corrected sample of the frame with
+/// `sequence` arrives (at most 10 s); returns it, and the sequences of the
+/// samples read before it.
+pub fn corrected_of(
+    subscriber: &iceoryx2::port::subscriber::Subscriber<ipc::Service, gazecal_ipc_types::CorrectedGaze, ()>,
+    sequence: u64,
+) -> (gazecal_ipc_types::CorrectedGaze, Vec<u64>) {
+    let started = Instant::now();
+    let mut before = Vec::new();
+    loop {
+        while let Some(sample) = subscriber.receive().unwrap() {
+            if sample.sequence == sequence {
+                return (*sample, before);
+            }
+            before.push(sample.sequence);
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(10),
+            "no corrected sample for frame {sequence} (read before: {before:?})"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
 /// A service prefix no other test (or earlier run) uses.
 pub fn unique_prefix(tag: &str) -> String {
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);

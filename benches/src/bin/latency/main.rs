@@ -308,7 +308,7 @@ fn drive(options: &Cli) -> Result<()> {
     for (i, p) in planned.iter().enumerate() {
         let (warmup, frames) = match p.rate_hz {
             None => (flat_warmup, flat_frames),
-            // warm-up: PACED_WARMUP_S of session (at 5× speed), then the measured seconds at 1×
+            // warm-up: PACED_WARMUP_S of session (at WARMUP_SPEED×), then the measured seconds at 1×
             Some(r) => {
                 let per_s = (p.users as f64 * r).round() as u64;
                 (
