@@ -87,6 +87,11 @@ fn a_consumer_is_served_every_frame_sent_after_it_subscribed() {
     // Every frame sent so far has been received: the service's count of
     // inbound samples (which counts each control request too) says so.
     let mut control = ControlClient::open(&prefix).unwrap();
+    // A request sent within milliseconds of the client's creation can go
+    // unanswered (seen once in CI: no response within 5 s); the service's
+    // other tests give new ports a few hundred milliseconds, and so does
+    // this one.
+    std::thread::sleep(Duration::from_millis(300));
     let mut requests = 0;
     let mut wait_until_received = |frames: u64| {
         let started = Instant::now();
