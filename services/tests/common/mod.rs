@@ -119,9 +119,6 @@ impl ServiceProcess {
             Some(log) => {
                 cmd.env("RUST_LOG", "info").env("NO_COLOR", "1");
                 cmd.stderr(std::fs::File::create(log).expect("create the service log"));
-                cmd.stdout(
-                    std::fs::File::create(log.with_extension("out")).expect("create the service's stdout"),
-                );
             }
             None => {
                 cmd.env(
