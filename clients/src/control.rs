@@ -14,6 +14,11 @@ use crate::transport::{self, IpcNode};
 
 type Pending = PendingResponse<ipc::Service, ControlRequest, (), ControlResponse, ()>;
 
+/// How long [`ControlClient::ask`] waits for an answer before it sends a request again (when
+/// that is safe): long enough for a busy service to answer (the service answers between rounds
+/// of frames, within milliseconds), short against the seconds a caller waits.
+pub const RESEND_AFTER: Duration = Duration::from_millis(200);
+
 /// A control client of one deployment (see the module doc). At most one request is in flight.
 pub struct ControlClient {
     // Ports must not outlive the node: declared first, dropped first.
@@ -117,20 +122,60 @@ impl ControlClient {
         self.pending.is_some()
     }
 
-    /// Sends `request` and waits up to `timeout` for its answer.
+    /// Sends `request` and waits up to `timeout` for its answer, sending it again every
+    /// [`RESEND_AFTER`] of silence when that is safe:
+    /// - when the last copy reached no server (a service still starting, or restarting, has
+    ///   its control service before its server port): nobody has seen the request;
+    /// - when the op [is idempotent](ControlOp::is_idempotent): iceoryx2 0.10's server skips,
+    ///   without an answer, a request from a client whose response connection it has not
+    ///   made yet, and doing such an op twice is doing it once.
+    ///
+    /// A `ResetUser` or `DeleteUser` that reached the service is sent once: a timeout then
+    /// says that the service got it but did not answer, and it may have been done.
     pub fn ask(&mut self, request: ControlRequest, timeout: Duration) -> Result<ControlResponse> {
-        self.send(request)?;
+        // An unknown op is sent as it is (the service answers it with an error), never again.
+        let op = request.op().ok();
+        let idempotent = op.is_some_and(ControlOp::is_idempotent);
         let started = Instant::now();
+        self.send(request)?;
+        let mut sent_at = started;
+        let mut reached = self.reached_a_server();
         loop {
             if let Some(response) = self.poll()? {
                 return Ok(response);
             }
             if started.elapsed() > timeout {
                 self.pending = None;
-                bail!("no control response within {timeout:?} (is the service running?)");
+                if reached {
+                    bail!(
+                        "the service received the control request {} but did not answer \
+                         within {timeout:?}{}",
+                        op.map_or_else(|| format!("op {}", request.op), |op| format!("{op:?}")),
+                        if idempotent {
+                            ""
+                        } else {
+                            " (not sent again: it may have been done)"
+                        }
+                    );
+                }
+                bail!("no control server answered within {timeout:?} (is the service running?)");
+            }
+            // Once a copy reached a server, only an idempotent op may be sent again.
+            let safe = !reached || idempotent;
+            if safe && sent_at.elapsed() >= RESEND_AFTER {
+                self.send(request)?;
+                sent_at = Instant::now();
+                reached |= self.reached_a_server();
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+    }
+
+    /// True when the request in flight was delivered to at least one server.
+    fn reached_a_server(&self) -> bool {
+        self.pending
+            .as_ref()
+            .is_some_and(|pending| pending.number_of_server_connections() > 0)
     }
 
     /// The service's input counters ([`ControlOp::Stats`]): `received`, `rejects` per reason.

@@ -259,6 +259,24 @@ codes! {
     }
 }
 
+impl ControlOp {
+    /// True when doing the request twice has the effect of doing it once, so a client may send
+    /// it again when no answer came (the first may have been dropped, see
+    /// `gazecal_clients::control::ControlClient::ask`): the reads, and the ops that set a value.
+    /// `ResetUser` and `DeleteUser` are not: done again, they would erase what the user's frames
+    /// taught the service in between.
+    pub const fn is_idempotent(self) -> bool {
+        match self {
+            ControlOp::ListUsers
+            | ControlOp::GetUser
+            | ControlOp::Stats
+            | ControlOp::ForceModel
+            | ControlOp::SetRefitPolicy => true,
+            ControlOp::ResetUser | ControlOp::DeleteUser => false,
+        }
+    }
+}
+
 codes! {
     /// Why the service refused an inbound sample; the code is the index of the sample's count in
     /// `ControlResponse::rejects`. A refused sample is counted under exactly one reason (the

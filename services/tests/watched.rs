@@ -85,25 +85,27 @@ fn a_consumer_is_served_every_frame_sent_after_it_subscribed() {
     };
     // Every frame sent so far has been received: the service's count of
     // inbound samples (which counts each control request too) says so.
+    // The first answer, before any frame, is the count's base: it covers
+    // the copies the client sent while the service connected to it. A copy
+    // sent again later (the service silent for `RESEND_AFTER`) can only end
+    // a wait early, so that a frame is served and the count of unwatched
+    // frames below falls short: a failure, never a false pass.
     let mut control = ControlClient::open(&prefix).unwrap();
-    // A request sent within milliseconds of the client's creation can go
-    // unanswered (seen once in CI: no response within 5 s); the service's
-    // other tests give new ports a few hundred milliseconds, and so does
-    // this one.
-    std::thread::sleep(Duration::from_millis(300));
+    let base = control.stats(Duration::from_secs(5)).unwrap().received;
     let mut requests = 0;
     let mut wait_until_received = |frames: u64| {
         let started = Instant::now();
         loop {
             requests += 1;
             let stats = control.stats(Duration::from_secs(5)).unwrap();
-            if stats.received >= frames + requests {
+            if stats.received - base >= frames + requests {
                 return;
             }
             assert!(
                 started.elapsed() < Duration::from_secs(10),
-                "the service received {} samples, not the {frames} frames sent and {requests} requests",
-                stats.received
+                "the service received {} samples since the first request, not the {frames} frames \
+                 sent and {requests} requests",
+                stats.received - base
             );
             std::thread::sleep(Duration::from_millis(1));
         }

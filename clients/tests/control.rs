@@ -1,0 +1,101 @@
+//! `ControlClient::ask` against a stand-in control server over real shared memory: a server
+//! that leaves the first request unanswered, as iceoryx2 0.10's server does with a request from
+//! a client it has not connected to yet. An idempotent op is asked again and answered; a reset
+//! is sent once, and the timeout says that it may have been done.
+
+mod common;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use common::unique_prefix;
+use gazecal_clients::control::{ControlClient, RESEND_AFTER};
+use gazecal_clients::transport;
+use gazecal_ipc_types::*;
+use iceoryx2::prelude::*;
+
+/// A control server on `prefix` that drops the first request it receives without an answer
+/// and answers every later one with `Status::Ok`, until `stop`; returns the ops it received.
+fn forgetful_server(prefix: &str, stop: Arc<AtomicBool>) -> JoinHandle<Vec<ControlOp>> {
+    let names = ServiceNames::new(prefix).unwrap();
+    // iceoryx2 ports stay on the thread that made them; the test waits until the server exists.
+    let (ready, is_ready) = std::sync::mpsc::channel();
+    let server = std::thread::spawn(move || {
+        let node = transport::node("control-test-server").unwrap();
+        let name: ServiceName = names.control().try_into().unwrap();
+        let service = qos::CONTROL
+            .apply(
+                node.service_builder(&name)
+                    .request_response::<ControlRequest, ControlResponse>(),
+            )
+            .open_or_create()
+            .unwrap();
+        let server = service.server_builder().create().unwrap();
+        ready.send(()).unwrap();
+        let mut seen = Vec::new();
+        while !stop.load(Ordering::Relaxed) {
+            while let Some(active) = server.receive().unwrap() {
+                let request = *active;
+                seen.push(request.op().unwrap());
+                if seen.len() == 1 {
+                    drop(active);
+                    continue;
+                }
+                active
+                    .send_copy(ControlResponse::reply(&request, Status::Ok))
+                    .unwrap();
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        seen
+    });
+    is_ready.recv().unwrap();
+    server
+}
+
+#[test]
+fn an_unanswered_read_is_asked_again_and_answered() {
+    let prefix = unique_prefix("control-read");
+    let stop = Arc::new(AtomicBool::new(false));
+    let server = forgetful_server(&prefix, stop.clone());
+    let mut client = ControlClient::open(&prefix).unwrap();
+    let response = client.stats(Duration::from_secs(5)).unwrap();
+    assert_eq!(response.status(), Ok(Status::Ok));
+    stop.store(true, Ordering::Relaxed);
+    let seen = server.join().unwrap();
+    assert_eq!(
+        seen,
+        [ControlOp::Stats, ControlOp::Stats],
+        "asked once again, no more"
+    );
+}
+
+#[test]
+fn an_unanswered_reset_is_not_sent_again() {
+    let prefix = unique_prefix("control-reset");
+    let stop = Arc::new(AtomicBool::new(false));
+    let server = forgetful_server(&prefix, stop.clone());
+    let mut client = ControlClient::open(&prefix).unwrap();
+    let request = ControlRequest {
+        user: Id::new("p1").unwrap(),
+        ..ControlRequest::new(ControlOp::ResetUser)
+    };
+    let timeout = RESEND_AFTER * 4;
+    let error = client.ask(request, timeout).unwrap_err().to_string();
+    assert!(
+        error.contains("received") && error.contains("may have been done"),
+        "the error says the service got the request: {error}"
+    );
+    // The client still works: the next request is answered.
+    let response = client.stats(Duration::from_secs(5)).unwrap();
+    assert_eq!(response.status(), Ok(Status::Ok));
+    stop.store(true, Ordering::Relaxed);
+    let seen = server.join().unwrap();
+    assert_eq!(
+        seen,
+        [ControlOp::ResetUser, ControlOp::Stats],
+        "the reset was sent once"
+    );
+}
