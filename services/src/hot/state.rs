@@ -186,12 +186,12 @@ impl<'a> HotState<'a> {
     }
 
     /// Queues `message` for the calibration thread at `now_ns` (see
-    /// [`queue_for_calibration`]).
-    fn forward(&mut self, message: Inbound, now_ns: u64) {
+    /// [`queue_for_calibration`]); whether it was queued.
+    fn forward(&mut self, message: Inbound, now_ns: u64) -> bool {
         let lost = &mut self.stats.ring_full;
-        if queue_for_calibration(self.to_calib, message, lost, &mut self.queue_full, now_ns) {
-            self.forwarded = true;
-        }
+        let queued = queue_for_calibration(self.to_calib, message, lost, &mut self.queue_full, now_ns);
+        self.forwarded |= queued;
+        queued
     }
 
     /// Whether anything was pushed to the calibration thread since the last
@@ -486,9 +486,11 @@ impl<'a> HotState<'a> {
                 }
             },
             ControlOp::DeleteUser => {
-                self.known.remove(request.user.as_bytes());
                 // The user may be stored without being served: always forwarded.
-                self.forward(Inbound::Control(*request), monotonic_ns());
+                if !self.forward(Inbound::Control(*request), monotonic_ns()) {
+                    return behind(request);
+                }
+                self.known.remove(request.user.as_bytes());
                 let mut r = ControlResponse::reply(request, Status::Ok);
                 r.set_message("forgotten from memory and the calibration store");
                 r
@@ -499,13 +501,25 @@ impl<'a> HotState<'a> {
                 if !known {
                     return ControlResponse::reply(request, Status::UnknownUser);
                 }
-                self.forward(Inbound::Control(*request), monotonic_ns());
+                if !self.forward(Inbound::Control(*request), monotonic_ns()) {
+                    return behind(request);
+                }
                 let mut r = ControlResponse::reply(request, Status::Ok);
                 r.set_message("applied from the next frame on");
                 r
             }
         }
     }
+}
+
+/// The answer to a request that changes calibration state when the
+/// calibration thread's queue is full: nothing was changed (a delete is not
+/// half-done, forgotten by this thread and kept by the calibration), and the
+/// client may ask again.
+fn behind(request: &ControlRequest) -> ControlResponse {
+    let mut r = ControlResponse::reply(request, Status::Busy);
+    r.set_message("the calibration thread is behind (its queue is full): nothing changed; retry");
+    r
 }
 
 /// Queues `message` for the calibration thread; if its queue is full,
