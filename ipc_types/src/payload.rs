@@ -809,7 +809,9 @@ payload! {
         pub params: [f64; 10],
         /// Increases by one with every new fit or reset of this user.
         pub generation: u64,
-        /// Session time of the fit, seconds.
+        /// Session time of the fit, seconds (the `t` of the frame whose sample triggered it);
+        /// 0 before the service's first fit of this user in this session (the identity, or a
+        /// model loaded from the store, fitted on another session's clock).
         pub t_fit: f64,
     }
 }

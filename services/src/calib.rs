@@ -98,6 +98,10 @@ pub struct CalibStats {
 struct UserCalibration {
     calibrator: OnlineCalibrator<EngineRng>,
     generation: u64,
+    /// Session time of the fit in use (`ModelParams::t_fit`); 0 before the
+    /// first fit of this session (a model loaded from the store was fitted
+    /// on another session's clock).
+    fitted_at: f64,
     /// Changed since last written to the store.
     dirty: bool,
 }
@@ -395,6 +399,7 @@ impl Calibration {
                 Some(Box::new(UserCalibration {
                     calibrator,
                     generation: stored.generation,
+                    fitted_at: 0.0,
                     dirty: false,
                 }))
             }
@@ -511,6 +516,7 @@ impl Calibration {
                 ControlOp::ResetUser => {
                     cal.calibrator.reset();
                     cal.generation += 1;
+                    cal.fitted_at = 0.0;
                     let name = self.names.get(index).map_or("", String::as_str);
                     if let Some(slot) = self.slots.get(name) {
                         publish_params(cal, name, *slot, out);
@@ -584,6 +590,7 @@ fn cold_calibration(config: &ServiceConfig, index: usize) -> UserCalibration {
     UserCalibration {
         calibrator: OnlineCalibrator::new(config.online, seeded_rng(seed)),
         generation: 0,
+        fitted_at: 0.0,
         dirty: false,
     }
 }
@@ -599,6 +606,7 @@ fn publish_params(cal: &UserCalibration, name: &str, slot: SlotRef, out: &mut im
     }
     params.sample_count = cal.calibrator.set().len() as u32;
     params.generation = cal.generation;
+    params.t_fit = cal.fitted_at;
     out(Outbound::Params { slot, params });
 }
 
@@ -642,6 +650,7 @@ impl SessionSink for Sink<'_> {
                 Ok(_) => {
                     cal.dirty = true;
                     cal.generation += 1;
+                    cal.fitted_at = frame.t;
                     self.stats.refits += 1;
                     self.refitted = Some(user);
                 }

@@ -17,11 +17,12 @@ use gazecal_service::registry::SlotRef;
 use gazecal_service::ServiceConfig;
 use gazecal_simulator::Scenario;
 
-/// A parameter update: slot, user, model, sample count, generation, rows.
-type Published = (SlotRef, String, u32, u32, u64, String);
+/// A parameter update: slot, user, model, sample count, generation, rows,
+/// session time of the fit.
+type Published = (SlotRef, String, u32, u32, u64, String, f64);
 
 /// Every parameter update the calibration thread published for `recording`
-/// (slot, user, model, sample count, generation, rows), with or without
+/// (slot, user, model, sample count, generation, rows, fit time), with or without
 /// the IPC thread's `Joined` messages, and how many users joined on a frame.
 fn published(recording: &std::path::Path, send_joins: bool) -> (Vec<Published>, u64) {
     let mut core = Calibration::new(ServiceConfig::default());
@@ -36,6 +37,7 @@ fn published(recording: &std::path::Path, send_joins: bool) -> (Vec<Published>, 
                 p.sample_count,
                 p.generation,
                 rows,
+                p.t_fit,
             ));
         }
     };
@@ -51,6 +53,17 @@ fn users_whose_join_was_lost_join_on_their_first_frame() {
     assert_eq!(joined_by_frame, 0, "every user joined by their message");
     let users: std::collections::BTreeSet<_> = with.iter().map(|p| p.1.clone()).collect();
     assert_eq!(users.len(), 4, "all four users were calibrated: {users:?}");
+    // Each fit says when it was made: within the 40 s recording, never
+    // earlier than the user's fit before.
+    let mut last: std::collections::HashMap<&str, f64> = Default::default();
+    for (_, user, model, _, _, _, t_fit) in &with {
+        if *model == 0 {
+            continue;
+        }
+        assert!(*t_fit > 0.0 && *t_fit <= 40.0, "{user}: fit at t = {t_fit}");
+        let before = last.insert(user.as_str(), *t_fit).unwrap_or(0.0);
+        assert!(*t_fit >= before, "{user}: fit at {t_fit} after one at {before}");
+    }
     let (without, joined_by_frame) = published(&recording, false);
     assert_eq!(joined_by_frame, 4, "each user joined on their first frame");
     assert_eq!(without, with, "the same parameters, for the same slots");
