@@ -2,6 +2,7 @@
 
 mod bar;
 mod config;
+mod control;
 mod convert;
 mod demo;
 mod engine_demo;
@@ -29,6 +30,7 @@ use std::process::ExitCode;
 ///   gazecal serve --prefix demo &
 ///   gazecal watch --prefix demo --truth m.jsonl &
 ///   gazecal replay m.jsonl --prefix demo
+///   gazecal control list --prefix demo     (while it runs: users, models)
 ///
 /// Offline: `gazecal eval` scores recordings with the paper's protocol.
 /// Logs go to stderr (RUST_LOG filters them, default info).
@@ -121,6 +123,15 @@ enum Command {
     /// running service forgets them (memory and store), or, with no service
     /// running, they are removed from the file.
     Users(users::UsersArgs),
+    /// The control API of a running service: served users, counters, resets, models.
+    ///
+    /// `list [--json]`: the users served now (id, model, calibration-set
+    /// size); `get ID [--json]`: one user's model and parameters; `stats
+    /// [--json]`: samples received and refused per reason; `reset ID`,
+    /// `force ID MODEL|auto`, `refit-policy [--user ID] --every-samples N
+    /// --every-seconds S`: change what the service does from the next
+    /// frame on. `gazecal users` works on the calibration store instead.
+    Control(control::ControlArgs),
     /// Labelling statistics of the priors (paper Fig. 7–8): precision of the
     /// weak labels against the annotation and the share of frames kept,
     /// with and without the physical and gaze-cue constraints.
@@ -161,6 +172,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert::run(&args),
         Command::Priors(args) => priors::run(&args),
         Command::Users(args) => users::run(&args),
+        Command::Control(args) => control::run(&args),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

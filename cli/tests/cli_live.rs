@@ -273,3 +273,166 @@ fn watch_shows_the_services_refusals_by_reason() {
     );
     assert!(service.interrupt_and_wait().success(), "serve exits 0 on SIGINT");
 }
+
+/// `gazecal control …` against `prefix`: exit status, stdout, stderr.
+fn control(prefix: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
+    let out = Command::new(BIN)
+        .args(["--log", "warn", "control", "--prefix", prefix])
+        .args(args)
+        .output()
+        .unwrap();
+    let text = |b: Vec<u8>| String::from_utf8(b).unwrap();
+    (out.status, text(out.stdout), text(out.stderr))
+}
+
+/// `gazecal control … --json` that must succeed, parsed.
+fn control_json(prefix: &str, args: &[&str]) -> serde_json::Value {
+    let mut args = args.to_vec();
+    args.push("--json");
+    let (status, stdout, stderr) = control(prefix, &args);
+    assert!(status.success(), "control {args:?}: {stderr}");
+    serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("control {args:?}: {e}: {stdout}"))
+}
+
+#[test]
+fn control_reads_and_changes_a_running_service() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("m.jsonl");
+    let status = Command::new(BIN)
+        .args([
+            "--log",
+            "warn",
+            "simulate",
+            "--scenario",
+            "meeting4",
+            "--duration",
+            "60",
+            "-o",
+        ])
+        .arg(&recording)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let frames = gaze_frames(&recording) as u64;
+
+    let prefix = unique_prefix("control");
+    let mut service = Guard(
+        Command::new(BIN)
+            .args(["--log", "warn", "serve", "--no-store", "--prefix", &prefix])
+            .spawn()
+            .unwrap(),
+    );
+    let params = gazecal_ipc_types::ServiceNames::new(&prefix)
+        .unwrap()
+        .params()
+        .to_owned();
+    let started = Instant::now();
+    while !event_exists(&params) {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "service did not come up"
+        );
+        assert!(service.0.try_wait().unwrap().is_none(), "service exited");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut replay = Guard(
+        Command::new(BIN)
+            .args(["--log", "warn", "replay"])
+            .arg(&recording)
+            .args(["--speed", "10", "--prefix", &prefix])
+            .spawn()
+            .unwrap(),
+    );
+    // As soon as p1 is served, its model is fixed: every fit of p1 uses it.
+    let started = Instant::now();
+    loop {
+        let list = control_json(&prefix, &["list"]);
+        if list["users"].as_array().unwrap().iter().any(|u| u["id"] == "p1") {
+            break;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "p1 never joined: {list}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (status, stdout, stderr) = control(&prefix, &["force", "p1", "lin_gaze"]);
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("\"p1\": model fixed to lin_gaze"), "{stdout}");
+    assert!(replay.0.wait().unwrap().success(), "gazecal replay exits 0");
+    // The calibration thread runs at SCHED_IDLE: on a busy machine it may
+    // still be working through the replay's frames (in order), so what it
+    // publishes is waited for, never assumed done.
+    let settled = |what: &str, done: &dyn Fn(&serde_json::Value) -> bool| -> serde_json::Value {
+        let started = Instant::now();
+        loop {
+            let p1 = control_json(&prefix, &["get", "p1"]);
+            if done(&p1) {
+                return p1;
+            }
+            assert!(started.elapsed() < Duration::from_secs(60), "{what}: {p1}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    // A fit on frames sent before the force may still be automatic; every
+    // later one uses the forced model.
+    let p1 = settled("p1 was never fitted with the forced model", &|p| {
+        p["model"] == "lin_gaze"
+    });
+    assert!(p1["sample_count"].as_u64().unwrap() > 0, "{p1}");
+    assert!(p1["generation"].as_u64().unwrap() >= 1, "{p1}");
+    let t_fit = p1["t_fit"].as_f64().unwrap();
+    assert!(t_fit > 0.0 && t_fit <= 60.0, "fitted within the session: {p1}");
+    let rows = p1["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    // lin_gaze: no head terms.
+    for row in rows {
+        let row: Vec<f64> = row
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(row.len(), 5);
+        assert_eq!((row[2], row[3]), (0.0, 0.0), "{p1}");
+    }
+    let list = control_json(&prefix, &["list"]);
+    let users = list["users"].as_array().unwrap();
+    let ids: Vec<&str> = users.iter().map(|u| u["id"].as_str().unwrap()).collect();
+    assert_eq!(ids, ["p1", "p2", "p3", "p4"], "{list}");
+    assert_eq!(users[0]["model"], "lin_gaze", "{list}");
+
+    let stats = control_json(&prefix, &["stats"]);
+    assert!(stats["received"].as_u64().unwrap() >= frames, "{stats}");
+    assert_eq!(stats["users"], 4);
+    let refused = stats["refused"].as_object().unwrap();
+    assert!(
+        refused.contains_key("too_old") && refused.values().all(|n| n == 0),
+        "{stats}"
+    );
+
+    let (status, stdout, stderr) = control(&prefix, &["reset", "p1"]);
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.starts_with("reset \"p1\""), "{stdout}");
+    // After its queued frames, the calibration thread resets p1 and hands
+    // the identity back (p1 had a fit: this state comes only from the reset).
+    let p1 = settled("p1 was never reset", &|p| p["model"].is_null());
+    assert_eq!(p1["sample_count"], 0, "{p1}");
+    assert_eq!(p1["t_fit"], 0.0, "{p1}");
+    assert_eq!(
+        p1["rows"],
+        serde_json::json!([[1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0]])
+    );
+
+    let (status, _, stderr) = control(&prefix, &["reset", "nobody"]);
+    assert!(!status.success());
+    assert!(stderr.contains("serves no user \"nobody\""), "{stderr}");
+    let (status, _, stderr) = control(&prefix, &["force", "p2", "bogus"]);
+    assert_eq!(status.code(), Some(2), "a usage error: {stderr}");
+    assert!(stderr.contains("lin_head_gaze_reg, or auto"), "{stderr}");
+
+    assert!(service.interrupt_and_wait().success(), "serve exits 0 on SIGINT");
+    let (status, _, stderr) = control(&prefix, &["list"]);
+    assert!(!status.success());
+    assert!(stderr.contains("no service is running"), "{stderr}");
+}

@@ -1,0 +1,330 @@
+//! `gazecal control`: the control API of a running service (`<prefix>/v1/control`) from the
+//! shell — who is served and with what model, the input counters, and the writes: reset a
+//! user, force a model, set the refit policy. Where `gazecal users` works on the calibration
+//! store (running service or not), this works on the service's memory and needs it running.
+
+use anyhow::{bail, Context, Result};
+use gazecal_clients::control::ControlClient;
+use gazecal_ipc_types::{ControlOp, ControlRequest, ControlResponse, Id, ModelCode, RejectReason, Status};
+use gazecal_service::ServiceConfig;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Options of `gazecal control`.
+#[derive(Debug, clap::Args)]
+pub struct ControlArgs {
+    #[command(subcommand)]
+    command: ControlCommand,
+    /// The service's configuration file (for its prefix).
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// The service-name prefix of the deployment (overrides the file's; default `gazecal`).
+    #[arg(long, global = true, value_name = "P")]
+    prefix: Option<String>,
+    /// How long to wait for each answer, seconds.
+    #[arg(long, global = true, value_name = "S", default_value_t = 5.0)]
+    timeout: f64,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum ControlCommand {
+    /// The users the service serves now: id, model, calibration-set size.
+    List {
+        /// One JSON document on stdout: `{"prefix", "users": [{"id", "model",
+        /// "sample_count"}]}` (`model` null while uncalibrated).
+        #[arg(long)]
+        json: bool,
+    },
+    /// One served user: model, calibration-set size, generation and the parameters of
+    /// `ĝ' = A g + B h + c` (rows `a1 a2 b1 b2 c`, yaw then pitch).
+    Get {
+        /// The user's id.
+        id: String,
+        /// One JSON document on stdout: `{"id", "model", "sample_count", "generation",
+        /// "t_fit", "rows"}`.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The service's input counters: samples received, and refused per reason.
+    Stats {
+        /// One JSON document on stdout: `{"prefix", "users", "received", "refused":
+        /// {reason: count}}` (every reason, zeros included).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Forget a served user's calibration samples and model: they learn afresh from their
+    /// next frame (the store follows at the service's next save).
+    Reset {
+        /// The user's id.
+        id: String,
+    },
+    /// Fix a served user's model, or give the choice back to the service (`auto`).
+    Force {
+        /// The user's id.
+        id: String,
+        /// `cst`, `lin_gaze`, `lin_gaze_reg`, `lin_head_gaze`, `lin_head_gaze_reg` or `auto`.
+        #[arg(value_parser = parse_model)]
+        model: ModelCode,
+    },
+    /// When to refit: after a number of new samples and/or seconds; both 0 refits on every
+    /// new sample.
+    RefitPolicy {
+        /// Only this served user (default: every user in the service's memory now; the others
+        /// keep their own policy, and users new to the service start with the configured one).
+        #[arg(long, value_name = "ID")]
+        user: Option<String>,
+        /// Refit after this many new samples (0: no count trigger).
+        #[arg(long, value_name = "N")]
+        every_samples: u32,
+        /// Refit after this many seconds (0: no time trigger).
+        #[arg(long, value_name = "S")]
+        every_seconds: f64,
+    },
+}
+
+/// A model name or `auto` (the service's automatic choice, model code 0).
+fn parse_model(name: &str) -> Result<ModelCode, String> {
+    if name == "auto" {
+        return Ok(ModelCode::None);
+    }
+    match ModelCode::from_name(name) {
+        Some(ModelCode::None) | None => {
+            let names: Vec<&str> = ModelCode::ALL[1..].iter().map(|m| m.name()).collect();
+            Err(format!(
+                "unknown model {name:?}: one of {}, or auto",
+                names.join(", ")
+            ))
+        }
+        Some(model) => Ok(model),
+    }
+}
+
+/// Runs `gazecal control …`.
+pub fn run(args: &ControlArgs) -> Result<()> {
+    let mut config = match &args.config {
+        Some(path) => ServiceConfig::load(path).context("bad --config")?,
+        None => ServiceConfig::default(),
+    };
+    if let Some(prefix) = &args.prefix {
+        config.prefix = prefix.clone();
+    }
+    if !(args.timeout.is_finite() && args.timeout > 0.0) {
+        bail!(
+            "--timeout must be a positive number of seconds, not {}",
+            args.timeout
+        );
+    }
+    let prefix = config.prefix;
+    let Some(client) = ControlClient::connect(&prefix)? else {
+        bail!("no service is running with prefix {prefix:?} (start it with `gazecal serve`)");
+    };
+    let mut session = Session {
+        client,
+        prefix,
+        timeout: Duration::from_secs_f64(args.timeout),
+    };
+    match &args.command {
+        ControlCommand::List { json } => session.list(*json),
+        ControlCommand::Get { id, json } => session.get(id, *json),
+        ControlCommand::Stats { json } => session.stats(*json),
+        ControlCommand::Reset { id } => session.write(
+            ControlRequest {
+                user: user_id(id)?,
+                ..ControlRequest::new(ControlOp::ResetUser)
+            },
+            &format!("reset {id:?}"),
+        ),
+        ControlCommand::Force { id, model } => session.write(
+            ControlRequest {
+                user: user_id(id)?,
+                model: model.code(),
+                ..ControlRequest::new(ControlOp::ForceModel)
+            },
+            &match model {
+                ModelCode::None => format!("{id:?}: model chosen automatically"),
+                m => format!("{id:?}: model fixed to {}", m.name()),
+            },
+        ),
+        ControlCommand::RefitPolicy {
+            user,
+            every_samples,
+            every_seconds,
+        } => {
+            let (target, who) = match user {
+                Some(id) => (user_id(id)?, format!("{id:?}")),
+                None => (Id::EMPTY, "every user".to_owned()),
+            };
+            session.write(
+                ControlRequest {
+                    user: target,
+                    refit_every_samples: *every_samples,
+                    refit_every_seconds: *every_seconds,
+                    ..ControlRequest::new(ControlOp::SetRefitPolicy)
+                },
+                &format!("refit policy of {who}: every {every_samples} samples / {every_seconds} s"),
+            )
+        }
+    }
+}
+
+fn user_id(id: &str) -> Result<Id> {
+    Id::new(id).with_context(|| format!("user id {id:?}"))
+}
+
+/// A connected client and what its answers are checked against.
+struct Session {
+    client: ControlClient,
+    prefix: String,
+    timeout: Duration,
+}
+
+impl Session {
+    /// Asks `request` and checks that it succeeded; the error names the op, the user and the
+    /// service's reason.
+    fn ask(&mut self, request: ControlRequest) -> Result<ControlResponse> {
+        let op = request.op().context("invalid control request")?;
+        let response = self
+            .client
+            .ask(request, self.timeout)
+            .with_context(|| format!("asking the service {:?} ({op:?})", self.prefix))?;
+        match response.status() {
+            Ok(Status::Ok) => Ok(response),
+            status => {
+                let who = request.user.as_str().unwrap_or("");
+                let what = match status {
+                    Ok(Status::UnknownUser) => format!("the service serves no user {who:?}"),
+                    Ok(Status::Busy) => "the service is busy; nothing changed, try again".to_owned(),
+                    other => format!("the service refused: {other:?}"),
+                };
+                let message = response.message().unwrap_or("");
+                if message.is_empty() {
+                    bail!("{op:?}: {what}")
+                }
+                bail!("{op:?}: {what} ({message})")
+            }
+        }
+    }
+
+    /// Every page of `ListUsers`, deduplicated by id (a user joining or leaving between
+    /// pages shifts the pages: one may then be missed, none is listed twice).
+    fn users(&mut self) -> Result<BTreeMap<String, (ModelCode, u32)>> {
+        let mut users = BTreeMap::new();
+        let mut offset = 0;
+        loop {
+            let page = self.ask(ControlRequest {
+                offset,
+                ..ControlRequest::new(ControlOp::ListUsers)
+            })?;
+            for (id, model, samples) in page.entries() {
+                let model = ModelCode::from_code(model).unwrap_or(ModelCode::None);
+                users.insert(id.as_str().unwrap_or("?").to_owned(), (model, samples));
+            }
+            if page.next_offset == 0 || page.next_offset <= offset {
+                return Ok(users);
+            }
+            offset = page.next_offset;
+        }
+    }
+
+    fn list(&mut self, json: bool) -> Result<()> {
+        let users = self.users()?;
+        if json {
+            let entries: Vec<serde_json::Value> = users
+                .iter()
+                .map(|(id, (model, samples))| {
+                    serde_json::json!({ "id": id, "model": model_name(*model), "sample_count": samples })
+                })
+                .collect();
+            let doc = serde_json::json!({ "prefix": self.prefix, "users": entries });
+            println!("{}", serde_json::to_string_pretty(&doc)?);
+            return Ok(());
+        }
+        println!("{} user(s) served by {:?}", users.len(), self.prefix);
+        if !users.is_empty() {
+            println!("{:<32} {:<20} {:>8}", "id", "model", "samples");
+        }
+        for (id, (model, samples)) in &users {
+            println!(
+                "{id:<32} {:<20} {samples:>8}",
+                model_name(*model).unwrap_or("(uncalibrated)")
+            );
+        }
+        Ok(())
+    }
+
+    fn get(&mut self, id: &str, json: bool) -> Result<()> {
+        let response = self.ask(ControlRequest {
+            user: user_id(id)?,
+            ..ControlRequest::new(ControlOp::GetUser)
+        })?;
+        let p = response.params;
+        let model = response
+            .entries()
+            .next()
+            .and_then(|(_, code, _)| ModelCode::from_code(code))
+            .unwrap_or(ModelCode::None);
+        let samples = response.entries().next().map_or(0, |(_, _, n)| n);
+        if json {
+            let doc = serde_json::json!({
+                "id": id,
+                "model": model_name(model),
+                "sample_count": samples,
+                "generation": p.generation,
+                "t_fit": p.t_fit,
+                "rows": p.rows(),
+            });
+            println!("{}", serde_json::to_string_pretty(&doc)?);
+            return Ok(());
+        }
+        println!("user {id:?} served by {:?}", self.prefix);
+        println!("  model        {}", model_name(model).unwrap_or("(uncalibrated)"));
+        println!("  samples      {samples}");
+        println!("  generation   {}", p.generation);
+        println!("  fitted at    t = {:.3} s", p.t_fit);
+        println!("  parameters   a1        a2        b1        b2        c");
+        for (axis, row) in ["yaw", "pitch"].iter().zip(p.rows()) {
+            let cells: Vec<String> = row.iter().map(|v| format!("{v:>9.5}")).collect();
+            println!("    {axis:<10} {}", cells.join(" "));
+        }
+        Ok(())
+    }
+
+    fn stats(&mut self, json: bool) -> Result<()> {
+        let r = self.ask(ControlRequest::new(ControlOp::Stats))?;
+        if json {
+            let refused: serde_json::Map<String, serde_json::Value> = RejectReason::ALL
+                .iter()
+                .map(|reason| (reason.name().to_owned(), r.rejected(*reason).into()))
+                .collect();
+            let doc = serde_json::json!({
+                "prefix": self.prefix,
+                "users": r.total,
+                "received": r.received,
+                "refused": refused,
+            });
+            println!("{}", serde_json::to_string_pretty(&doc)?);
+            return Ok(());
+        }
+        println!("service {:?}: {} user(s) served", self.prefix, r.total);
+        println!("{}", crate::watch::input_line(Some(&r)));
+        Ok(())
+    }
+
+    /// Asks a write and says what was done.
+    fn write(&mut self, request: ControlRequest, done: &str) -> Result<()> {
+        let response = self.ask(request)?;
+        let message = response.message().unwrap_or("");
+        if message.is_empty() {
+            println!("{done}");
+        } else {
+            println!("{done}: {message}");
+        }
+        Ok(())
+    }
+}
+
+/// The model's name, `None` while uncalibrated.
+fn model_name(model: ModelCode) -> Option<&'static str> {
+    (model != ModelCode::None).then(|| model.name())
+}
