@@ -457,8 +457,9 @@ impl Calibration {
             Item::Frame(frame, slot, receive_ns) => Some((frame, slot, receive_ns)),
             _ => None,
         };
-        if let Some(name) = current.and_then(|(f, ..)| f.user.as_str().ok().map(str::to_owned)) {
-            self.revive(&name);
+        let user = current.map(|(frame, ..)| frame.user);
+        if let Some(name) = user.as_ref().and_then(|id| id.as_str().ok()) {
+            self.revive(name);
         }
         let mut sink = Sink {
             config: &self.config,
