@@ -430,14 +430,23 @@ impl<R: Rng> OnlineCalibrator<R> {
         &self.config
     }
 
-    /// Switches to another model choice; the next due refit uses it.
+    /// Switches to another model choice; the next due refit uses it. The
+    /// choice in use changes nothing (so a control request applied twice is
+    /// applied once: the automatic choice keeps what it learnt).
     pub fn set_model(&mut self, model: ModelChoice) {
+        if model == self.config.model {
+            return;
+        }
         self.config.model = model;
         self.selector.reset();
     }
 
-    /// Switches to another refit policy, starting a fresh schedule.
+    /// Switches to another refit policy, starting a fresh schedule. The
+    /// policy in use changes nothing (its schedule keeps counting).
     pub fn set_refit_policy(&mut self, policy: RefitPolicy) {
+        if policy == self.config.refit {
+            return;
+        }
         self.config.refit = policy;
         self.schedule = RefitSchedule::new(policy);
     }

@@ -437,3 +437,40 @@ fn calibrator_refuses_non_finite_samples() {
     }
     assert!(cal.refit_if_due(0.0).is_none());
 }
+
+/// A control request applied twice must act as once: setting the refit
+/// policy or the model choice in use changes nothing, so the schedule keeps
+/// counting; another policy starts a fresh one.
+#[test]
+fn setting_the_policy_or_model_in_use_keeps_the_schedule() {
+    let c = angles(0.04, -0.02);
+    let run = |again: Option<RefitPolicy>| -> Vec<usize> {
+        let mut cal = OnlineCalibrator::new(cst_config(), seeded_rng(3));
+        let mut refits = Vec::new();
+        for i in 0..20 {
+            cal.add_sample(offset_sample(i, c)).unwrap();
+            if i == 12 {
+                if let Some(policy) = again {
+                    cal.set_refit_policy(policy);
+                }
+                cal.set_model(ModelChoice::Fixed(ModelKind::Cst));
+            }
+            if cal.refit_if_due(i as f64).is_some() {
+                refits.push(i);
+            }
+        }
+        refits
+    };
+    let untouched = run(None);
+    assert_eq!(untouched, [9, 14, 19], "every 5 samples once nmin = 10 are in");
+    assert_eq!(run(Some(cst_config().refit)), untouched, "the same policy again");
+    let every_three = RefitPolicy {
+        every_samples: Some(3),
+        every_seconds: None,
+    };
+    assert_eq!(
+        run(Some(every_three)),
+        [9, 15, 18],
+        "another policy counts afresh from sample 13"
+    );
+}
