@@ -91,16 +91,26 @@ pub struct CalibStats {
     /// turn had begun before this service heard its start (e.g. it was
     /// restarted).
     pub speakers_learned: u64,
+    /// Control requests for a served user whose first frame had not passed
+    /// alignment yet, done once it had (see [`MAX_DEFERRED`]).
+    pub controls_deferred: u64,
+    /// Deferred control requests dropped: more than [`MAX_DEFERRED`] waited.
+    pub controls_dropped: u64,
 }
+
+/// Control requests (for users the calibration does not know yet) kept
+/// until their user's first frame passes alignment: a few per user joining
+/// at once, bounded against a client repeating requests for a silent user.
+pub const MAX_DEFERRED: usize = 256;
 
 /// One user's calibration.
 #[derive(Debug)]
 struct UserCalibration {
     calibrator: OnlineCalibrator<EngineRng>,
     generation: u64,
-    /// Session time of the fit in use (`ModelParams::t_fit`); 0 before the
-    /// first fit of this session (a model loaded from the store was fitted
-    /// on another session's clock).
+    /// Session time of the fit in use (`ModelParams::t_fit`) if made since
+    /// the user joined; 0 for the model they joined with (from the store or
+    /// an earlier visit, fitted on another clock) until their next fit.
     fitted_at: f64,
     /// Changed since last written to the store.
     dirty: bool,
@@ -127,6 +137,9 @@ pub struct Calibration {
     /// Users who left while the store's writer was backed up: still in
     /// memory, parked again at the next flush unless they came back.
     unparked: Vec<String>,
+    /// Control requests for served users the session adapter has not seen
+    /// yet (their frames still in alignment), in arrival order.
+    deferred: Vec<ControlRequest>,
     stats: CalibStats,
     threshold: f64,
 }
@@ -149,6 +162,7 @@ impl Calibration {
             names: Vec::new(),
             slots: HashMap::new(),
             unparked: Vec::new(),
+            deferred: Vec::new(),
             stats: CalibStats::default(),
             threshold: config.vfoa_threshold_deg.to_radians(),
             config,
@@ -249,7 +263,10 @@ impl Calibration {
         }
         self.slots.insert(name.to_owned(), slot);
         self.revive(name);
-        if let Some(cal) = self.calibration_of(name) {
+        if let Some(cal) = self.calibration_of_mut(name) {
+            // The model a user joins with was fitted before this visit (on
+            // an earlier visit's or another session's clock).
+            cal.fitted_at = 0.0;
             publish_params(cal, name, slot, out);
         }
     }
@@ -258,6 +275,7 @@ impl Calibration {
     /// frame history, of no use any more, released.
     fn left(&mut self, name: &str) {
         self.slots.remove(name);
+        self.deferred.retain(|r| r.user.as_str() != Ok(name));
         self.park(name);
         self.adapter.release_user(name);
     }
@@ -322,10 +340,10 @@ impl Calibration {
     }
 
     /// The calibration of `name` in memory, if any.
-    fn calibration_of(&self, name: &str) -> Option<&UserCalibration> {
+    fn calibration_of_mut(&mut self, name: &str) -> Option<&mut UserCalibration> {
         match self.adapter.user(name) {
-            Some(index) => self.users.get(index)?.as_deref(),
-            None => self.staged.get(name).map(Box::as_ref),
+            Some(index) => self.users.get_mut(index)?.as_deref_mut(),
+            None => self.staged.get_mut(name).map(Box::as_mut),
         }
     }
 
@@ -491,6 +509,8 @@ impl Calibration {
                 }
             }
         }
+        // This record may have made a user known: their requests are due.
+        self.undefer(out);
     }
 
     fn control(&mut self, request: &ControlRequest, out: &mut impl FnMut(Outbound)) {
@@ -501,11 +521,18 @@ impl Calibration {
             return;
         }
         let targets: Vec<usize> = match named {
-            // Every user in memory (parked ones keep their settings).
+            // Every user in memory (parked ones come back with the
+            // configured settings: the store keeps neither).
             None => (0..self.users.len()).collect(),
             Some(name) => {
                 self.revive(name);
-                self.adapter.user(name).into_iter().collect()
+                let Some(index) = self.adapter.user(name) else {
+                    // Served, but none of their frames has passed alignment:
+                    // done when the first has (`process`), as answered.
+                    self.defer(request);
+                    return;
+                };
+                vec![index]
             }
         };
         for index in targets {
@@ -535,6 +562,32 @@ impl Calibration {
                 }),
                 _ => {}
             }
+        }
+    }
+
+    /// Keeps `request` until its user is known to the session adapter.
+    fn defer(&mut self, request: &ControlRequest) {
+        if self.deferred.len() >= MAX_DEFERRED {
+            self.stats.controls_dropped += 1;
+            tracing::warn!(user = %request.user, "too many control requests wait for their users' first frames; dropped");
+            return;
+        }
+        self.stats.controls_deferred += 1;
+        self.deferred.push(*request);
+    }
+
+    /// Does the deferred requests whose users the session adapter now knows.
+    fn undefer(&mut self, out: &mut impl FnMut(Outbound)) {
+        if self.deferred.is_empty() {
+            return;
+        }
+        let adapter = &self.adapter;
+        let (ready, waiting): (Vec<_>, Vec<_>) = std::mem::take(&mut self.deferred)
+            .into_iter()
+            .partition(|r| r.user.as_str().is_ok_and(|name| adapter.user(name).is_some()));
+        self.deferred = waiting;
+        for request in &ready {
+            self.control(request, out);
         }
     }
 

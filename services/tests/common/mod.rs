@@ -203,6 +203,19 @@ pub fn feed_calibration(
     out: &mut impl FnMut(gazecal_service::messages::Outbound),
     send_joins: bool,
 ) {
+    feed_calibration_with(recording, core, out, send_joins, &mut |_| Vec::new());
+}
+
+/// [`feed_calibration`], handing the calibration thread the messages
+/// `after_join` returns for a user right after their `Joined` (as the IPC
+/// thread forwards a control request that arrives then).
+pub fn feed_calibration_with(
+    recording: &Path,
+    core: &mut gazecal_service::calib::Calibration,
+    out: &mut impl FnMut(gazecal_service::messages::Outbound),
+    send_joins: bool,
+    after_join: &mut dyn FnMut(gazecal_ipc_types::Id) -> Vec<gazecal_service::messages::Inbound>,
+) {
     use gazecal_clients::convert::{to_payload, Outgoing};
     use gazecal_service::messages::Inbound;
     use gazecal_service::registry::{Lookup, Registry};
@@ -224,6 +237,9 @@ pub fn feed_calibration(
                                 user: frame.user,
                             };
                             core.handle(joined, now, out);
+                            for message in after_join(frame.user) {
+                                core.handle(message, now, out);
+                            }
                         }
                         s
                     }
