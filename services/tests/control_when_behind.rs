@@ -54,7 +54,8 @@ fn writes_are_refused_while_the_calibration_queue_is_full_and_change_nothing() {
     for _ in 0..20 {
         assert!(frame(&mut state, served).is_some());
     }
-    assert!(state.stats().ring_full > 0, "the queue is full");
+    let lost = state.stats().ring_full;
+    assert!(lost > 0, "the queue is full");
 
     for op in [
         ControlOp::ResetUser,
@@ -70,6 +71,11 @@ fn writes_are_refused_while_the_calibration_queue_is_full_and_change_nothing() {
             "{op:?} while the queue is full"
         );
     }
+    assert_eq!(
+        state.stats().ring_full,
+        lost,
+        "a refused write is not counted as a lost message"
+    );
     let queued = std::iter::from_fn(|| from_hot.pop().ok()).collect::<Vec<_>>();
     assert!(
         !queued.iter().any(|m| matches!(m, Inbound::Control(_))),

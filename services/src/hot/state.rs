@@ -194,6 +194,15 @@ impl<'a> HotState<'a> {
         queued
     }
 
+    /// Queues a control request that changes calibration state; whether it
+    /// was queued. Not counted as lost when the queue is full: it is
+    /// refused, and the client told (`behind`).
+    fn forward_control(&mut self, request: &ControlRequest) -> bool {
+        let queued = self.to_calib.push(Inbound::Control(*request)).is_ok();
+        self.forwarded |= queued;
+        queued
+    }
+
     /// Whether anything was pushed to the calibration thread since the last
     /// call (the caller then wakes it).
     pub fn take_forwarded(&mut self) -> bool {
@@ -411,7 +420,9 @@ impl<'a> HotState<'a> {
             let user = Id::from_bytes(key);
             tracing::info!(user = %user, "user expired");
             match slots[slot.index as usize].params.take() {
-                Some(params) => drop(known.insert(key, params)),
+                // Served again on their return, as the calibration thread
+                // publishes it then: a model from before that visit.
+                Some(params) => drop(known.insert(key, ModelParams { t_fit: 0.0, ..params })),
                 None => drop(known.remove(&key)),
             }
             let left = Inbound::Left { slot, user };
@@ -487,7 +498,7 @@ impl<'a> HotState<'a> {
             },
             ControlOp::DeleteUser => {
                 // The user may be stored without being served: always forwarded.
-                if !self.forward(Inbound::Control(*request), monotonic_ns()) {
+                if !self.forward_control(request) {
                     return behind(request);
                 }
                 self.known.remove(request.user.as_bytes());
@@ -501,7 +512,7 @@ impl<'a> HotState<'a> {
                 if !known {
                     return ControlResponse::reply(request, Status::UnknownUser);
                 }
-                if !self.forward(Inbound::Control(*request), monotonic_ns()) {
+                if !self.forward_control(request) {
                     return behind(request);
                 }
                 let mut r = ControlResponse::reply(request, Status::Ok);
