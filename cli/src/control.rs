@@ -59,7 +59,9 @@ enum ControlCommand {
         /// The user's id.
         id: String,
     },
-    /// Fix a served user's model, or give the choice back to the service (`auto`).
+    /// Fix a served user's model, or give the choice back to the service (`auto`). Kept while
+    /// the user stays in the service's memory: one who leaves (parked in the store) comes back
+    /// with the configured choice.
     Force {
         /// The user's id.
         id: String,
@@ -70,8 +72,8 @@ enum ControlCommand {
     /// When to refit: after a number of new samples and/or seconds; both 0 refits on every
     /// new sample.
     RefitPolicy {
-        /// Only this served user (default: every user in the service's memory now; the others
-        /// keep their own policy, and users new to the service start with the configured one).
+        /// Only this served user (default: every user in the service's memory now; users who
+        /// join later, or come back from the store, start with the configured policy).
         #[arg(long, value_name = "ID")]
         user: Option<String>,
         /// Refit after this many new samples (0: no count trigger).
@@ -281,7 +283,11 @@ impl Session {
         println!("  model        {}", model_name(model).unwrap_or("(uncalibrated)"));
         println!("  samples      {samples}");
         println!("  generation   {}", p.generation);
-        println!("  fitted at    t = {:.3} s", p.t_fit);
+        if p.t_fit > 0.0 {
+            println!("  fitted at    t = {:.3} s (session time)", p.t_fit);
+        } else {
+            println!("  fitted at    not since the user joined");
+        }
         println!("  parameters   a1        a2        b1        b2        c");
         for (axis, row) in ["yaw", "pitch"].iter().zip(p.rows()) {
             let cells: Vec<String> = row.iter().map(|v| format!("{v:>9.5}")).collect();

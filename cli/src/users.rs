@@ -151,12 +151,16 @@ fn delete(path: &std::path::Path, prefix: &str, id: &str) -> Result<()> {
         let response = client
             .ask(request, Duration::from_secs(5))
             .with_context(|| format!("asking the service {prefix:?} to delete {id:?}"))?;
-        if response.status() != Ok(Status::Ok) {
-            bail!(
-                "the service refused to delete {id:?}: {:?} {}",
-                response.status(),
+        match response.status() {
+            Ok(Status::Ok) => {}
+            Ok(Status::Busy) => bail!(
+                "the service is busy and deleted nothing; try again ({})",
                 response.message().unwrap_or("")
-            );
+            ),
+            status => bail!(
+                "the service refused to delete {id:?}: {status:?} {}",
+                response.message().unwrap_or("")
+            ),
         }
         let started = Instant::now();
         while stored(path)? {

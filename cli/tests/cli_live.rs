@@ -316,9 +316,21 @@ fn control_reads_and_changes_a_running_service() {
     let frames = gaze_frames(&recording) as u64;
 
     let prefix = unique_prefix("control");
+    // Users stay served through the waits below (30 s by default).
+    let config = dir.path().join("gazecal.toml");
+    std::fs::write(&config, "idle_timeout_s = 600.0\n").unwrap();
     let mut service = Guard(
         Command::new(BIN)
-            .args(["--log", "warn", "serve", "--no-store", "--prefix", &prefix])
+            .args([
+                "--log",
+                "warn",
+                "serve",
+                "--no-store",
+                "--prefix",
+                &prefix,
+                "--config",
+            ])
+            .arg(&config)
             .spawn()
             .unwrap(),
     );
@@ -343,7 +355,11 @@ fn control_reads_and_changes_a_running_service() {
             .spawn()
             .unwrap(),
     );
-    // As soon as p1 is served, its model is fixed: every fit of p1 uses it.
+    // As soon as p1 is served, its model is fixed: every fit of p1 uses it
+    // (the calibration thread does the request once p1's first frame has
+    // passed its alignment). On this recording the automatic choice takes
+    // cst; `services/tests/control_before_first_frame.rs` shows that only
+    // the force explains another model.
     let started = Instant::now();
     loop {
         let list = control_json(&prefix, &["list"]);

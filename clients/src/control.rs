@@ -133,7 +133,8 @@ impl ControlClient {
     /// A `ResetUser` or `DeleteUser` that reached the service is sent once: a timeout then
     /// says that the service got it but did not answer, and it may have been done.
     pub fn ask(&mut self, request: ControlRequest, timeout: Duration) -> Result<ControlResponse> {
-        // An unknown op is sent as it is (the service answers it with an error), never again.
+        // An unknown op is sent as it is (the service answers it with an error), and again
+        // only while no server has it.
         let op = request.op().ok();
         let idempotent = op.is_some_and(ControlOp::is_idempotent);
         let started = Instant::now();

@@ -344,7 +344,8 @@ codes! {
         UnknownUser = 1,
         /// The request failed validation (the message says why).
         InvalidRequest = 2,
-        /// The service could not do it now (e.g. a fit is running); retry later.
+        /// The service could not do it now (its calibration thread's queue was full) and
+        /// changed nothing; ask again.
         Busy = 3,
         /// The service failed; the message says why.
         Internal = 4,
@@ -809,9 +810,10 @@ payload! {
         pub params: [f64; 10],
         /// Increases by one with every new fit or reset of this user.
         pub generation: u64,
-        /// Session time of the fit, seconds (the `t` of the frame whose sample triggered it);
-        /// 0 before the service's first fit of this user in this session (the identity, or a
-        /// model loaded from the store, fitted on another session's clock).
+        /// Session time of the fit, seconds (the `t` of the frame whose sample triggered it),
+        /// for a fit made since the user joined; 0 for the identity and for the model the user
+        /// joined with (from the store or an earlier visit, fitted on another clock) until
+        /// their next fit, and after a reset.
         pub t_fit: f64,
     }
 }

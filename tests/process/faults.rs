@@ -112,22 +112,42 @@ fn publish(role: &str, recording: &Path, prefix: &str, start_ns: u64) -> Guard {
 
 /// [`publish`] at `speed`.
 fn publish_at(role: &str, recording: &Path, prefix: &str, start_ns: u64, speed: f64) -> Guard {
-    let child = Command::new(BIN)
+    publish_with(role, recording, prefix, start_ns, speed, true)
+}
+
+/// [`publish_at`], skipping records more than 100 ms late only if `skip_late`.
+fn publish_with(
+    role: &str,
+    recording: &Path,
+    prefix: &str,
+    start_ns: u64,
+    speed: f64,
+    skip_late: bool,
+) -> Guard {
+    let mut command = Command::new(BIN);
+    command
         .args(["--log", "warn", "publish", "--role", role, "--recording"])
         .arg(recording)
         .args(["--prefix", prefix, "--speed", &speed.to_string()])
-        .args(["--start-at-ns", &start_ns.to_string(), "--skip-late-ms", "100"])
-        .spawn()
-        .unwrap();
-    Guard(child)
+        .args(["--start-at-ns", &start_ns.to_string()]);
+    if skip_late {
+        command.args(["--skip-late-ms", "100"]);
+    }
+    Guard(command.spawn().unwrap())
 }
 
 /// The three publishers of `recording` at `speed`, due to start in 500 ms.
 fn start_replay(recording: &Path, prefix: &str, speed: f64) -> (Vec<Guard>, u64) {
+    start_replay_with(recording, prefix, speed, true)
+}
+
+/// [`start_replay`], skipping late records only if `skip_late` (a test that
+/// counts what arrives needs every record sent, however loaded the machine).
+fn start_replay_with(recording: &Path, prefix: &str, speed: f64, skip_late: bool) -> (Vec<Guard>, u64) {
     let start = gazecal_clients::clock::monotonic_ns() + 500_000_000;
     let publishers = ROLES
         .iter()
-        .map(|r| publish_at(r, recording, prefix, start, speed))
+        .map(|r| publish_with(r, recording, prefix, start, speed, skip_late))
         .collect();
     (publishers, start)
 }
@@ -521,7 +541,9 @@ fn a_consumer_that_stops_reading_never_stalls_the_service() {
     unsafe { libc::kill(frozen.0.id() as i32, libc::SIGSTOP) };
 
     let consumer = Consumer::start(&prefix);
-    let (mut publishers, _) = start_replay(&recording, &prefix, SPEED);
+    // Every record sent, late or not: the count below is exact (in CI a
+    // publisher once skipped 3 frames as more than 100 ms late).
+    let (mut publishers, _) = start_replay_with(&recording, &prefix, SPEED, false);
     wait_all(&mut publishers);
     let got = consumer.finish();
     assert!(service.alive(), "the service is alive");
