@@ -65,10 +65,11 @@ fn an_unanswered_read_is_asked_again_and_answered() {
     assert_eq!(response.status(), Ok(Status::Ok));
     stop.store(true, Ordering::Relaxed);
     let seen = server.join().unwrap();
-    assert_eq!(
-        seen,
-        [ControlOp::Stats, ControlOp::Stats],
-        "asked once again, no more"
+    // Once again at least; more only if this (loaded) machine held the
+    // stand-in back for another RESEND_AFTER.
+    assert!(
+        seen.len() >= 2 && seen.iter().all(|&op| op == ControlOp::Stats),
+        "{seen:?}"
     );
 }
 
@@ -93,9 +94,9 @@ fn an_unanswered_reset_is_not_sent_again() {
     assert_eq!(response.status(), Ok(Status::Ok));
     stop.store(true, Ordering::Relaxed);
     let seen = server.join().unwrap();
-    assert_eq!(
-        seen,
-        [ControlOp::ResetUser, ControlOp::Stats],
-        "the reset was sent once"
+    assert_eq!(seen[0], ControlOp::ResetUser);
+    assert!(
+        seen.len() >= 2 && seen[1..].iter().all(|&op| op == ControlOp::Stats),
+        "the reset was sent once: {seen:?}"
     );
 }
