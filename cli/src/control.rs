@@ -59,9 +59,8 @@ enum ControlCommand {
         /// The user's id.
         id: String,
     },
-    /// Fix a served user's model, or give the choice back to the service (`auto`). Kept while
-    /// the user stays in the service's memory: one who leaves (parked in the store) comes back
-    /// with the configured choice.
+    /// Fix a served user's model, or give the choice back to the service (`auto`). Kept with
+    /// the user's calibration, in the store too: it outlasts a leave and a restart.
     Force {
         /// The user's id.
         id: String,
@@ -72,8 +71,9 @@ enum ControlCommand {
     /// When to refit: after a number of new samples and/or seconds; both 0 refits on every
     /// new sample.
     RefitPolicy {
-        /// Only this served user (default: every user in the service's memory now; users who
-        /// join later, or come back from the store, start with the configured policy).
+        /// Only this served user (default: every user in the service's memory now; users new
+        /// to the service start with the configured policy, and users in the store keep theirs).
+        /// Kept with the user's calibration, in the store too.
         #[arg(long, value_name = "ID")]
         user: Option<String>,
         /// Refit after this many new samples (0: no count trigger).

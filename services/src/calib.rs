@@ -13,13 +13,13 @@ use crate::convert::{action_record, gaze_record, speech_record, target_record};
 use crate::messages::{Inbound, Outbound};
 use crate::persist::{rng_from, rng_state, unix_ms_now, Persistence};
 use crate::registry::SlotRef;
-use crate::store::StoredUser;
+use crate::store::{StoredModelChoice, StoredRefit, StoredSettings, StoredUser};
 use gazecal_engine::geometry::Angles;
 use gazecal_engine::prior::{Labelled, UserFrame};
 use gazecal_engine::vfoa::estimate_vfoa;
 use gazecal_engine::{
-    angles, seeded_rng, EngineRng, ModelChoice, ModelKind, OnlineCalibrator, RefitPolicy, TargetId,
-    TargetView, Vfoa,
+    angles, seeded_rng, EngineRng, ModelChoice, ModelKind, OnlineCalibrator, OnlineConfig, RefitPolicy,
+    TargetId, TargetView, Vfoa,
 };
 use gazecal_eval::protocol::{task_seed, Method, Row};
 use gazecal_eval::session::{LabelSource, SessionAdapter, SessionSink};
@@ -112,6 +112,9 @@ struct UserCalibration {
     /// the user joined; 0 for the model they joined with (from the store or
     /// an earlier visit, fitted on another clock) until their next fit.
     fitted_at: f64,
+    /// What the control API set for this user, over the configuration;
+    /// stored with them, so that it outlasts a leave and a restart.
+    settings: StoredSettings,
     /// Changed since last written to the store.
     dirty: bool,
 }
@@ -405,7 +408,12 @@ impl Calibration {
             }
         };
         let state = stored.to_state(|label| self.adapter.intern(label));
-        match OnlineCalibrator::resume(self.config.online, rng_from(&stored.rng), &state) {
+        let settings = stored.settings.unwrap_or(NO_SETTINGS);
+        match OnlineCalibrator::resume(
+            with_settings(self.config.online, &settings),
+            rng_from(&stored.rng),
+            &state,
+        ) {
             Ok(calibrator) => {
                 self.stats.resumed += 1;
                 tracing::info!(
@@ -418,6 +426,7 @@ impl Calibration {
                     calibrator,
                     generation: stored.generation,
                     fitted_at: 0.0,
+                    settings,
                     dirty: false,
                 }))
             }
@@ -521,8 +530,8 @@ impl Calibration {
             return;
         }
         let targets: Vec<usize> = match named {
-            // Every user in memory (parked ones come back with the
-            // configured settings: the store keeps neither).
+            // Every user in memory (parked ones keep their own settings,
+            // stored with them).
             None => (0..self.users.len()).collect(),
             Some(name) => {
                 self.revive(name);
@@ -551,15 +560,24 @@ impl Calibration {
                     }
                 }
                 ControlOp::ForceModel => {
-                    let choice = ModelCode::from_code(request.model)
-                        .and_then(model_kind)
-                        .map_or(ModelChoice::Auto, ModelChoice::Fixed);
-                    cal.calibrator.set_model(choice);
+                    let kind = ModelCode::from_code(request.model).and_then(model_kind);
+                    cal.calibrator
+                        .set_model(kind.map_or(ModelChoice::Auto, ModelChoice::Fixed));
+                    cal.settings.model = Some(kind.map_or(StoredModelChoice::Auto, StoredModelChoice::Fixed));
                 }
-                ControlOp::SetRefitPolicy => cal.calibrator.set_refit_policy(RefitPolicy {
-                    every_samples: (request.refit_every_samples > 0).then_some(request.refit_every_samples),
-                    every_seconds: (request.refit_every_seconds > 0.0).then_some(request.refit_every_seconds),
-                }),
+                ControlOp::SetRefitPolicy => {
+                    let refit = StoredRefit {
+                        every_samples: (request.refit_every_samples > 0)
+                            .then_some(request.refit_every_samples),
+                        every_seconds: (request.refit_every_seconds > 0.0)
+                            .then_some(request.refit_every_seconds),
+                    };
+                    cal.calibrator.set_refit_policy(RefitPolicy {
+                        every_samples: refit.every_samples,
+                        every_seconds: refit.every_seconds,
+                    });
+                    cal.settings.refit = Some(refit);
+                }
                 _ => {}
             }
         }
@@ -623,14 +641,18 @@ impl Calibration {
 /// The stored form of a user's calibration.
 fn stored<'n>(name: &str, cal: &UserCalibration, name_of: impl FnMut(TargetId) -> &'n str) -> StoredUser {
     let state = cal.calibrator.state();
-    StoredUser::from_state(
+    let stored = StoredUser::from_state(
         name,
         &state,
         cal.generation,
         rng_state(cal.calibrator.rng()),
         unix_ms_now(),
         name_of,
-    )
+    );
+    StoredUser {
+        settings: (cal.settings != NO_SETTINGS).then_some(cal.settings),
+        ..stored
+    }
 }
 
 /// A user's calibration with no sample yet; its randomness depends only on
@@ -645,8 +667,32 @@ fn cold_calibration(config: &ServiceConfig, index: usize) -> UserCalibration {
         calibrator: OnlineCalibrator::new(config.online, seeded_rng(seed)),
         generation: 0,
         fitted_at: 0.0,
+        settings: NO_SETTINGS,
         dirty: false,
     }
+}
+
+/// No setting from the control API: the configuration's.
+const NO_SETTINGS: StoredSettings = StoredSettings {
+    model: None,
+    refit: None,
+};
+
+/// The online configuration `config` with a user's `settings` over it.
+fn with_settings(mut config: OnlineConfig, settings: &StoredSettings) -> OnlineConfig {
+    if let Some(model) = settings.model {
+        config.model = match model {
+            StoredModelChoice::Auto => ModelChoice::Auto,
+            StoredModelChoice::Fixed(kind) => ModelChoice::Fixed(kind),
+        };
+    }
+    if let Some(refit) = settings.refit {
+        config.refit = RefitPolicy {
+            every_samples: refit.every_samples,
+            every_seconds: refit.every_seconds,
+        };
+    }
+    config
 }
 
 /// Tells the IPC thread (and consumers) the parameters of `cal`, or that

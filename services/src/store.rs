@@ -29,12 +29,13 @@ use std::time::Duration;
 
 /// Version of the stored state's encoding; a row of another version is
 /// refused (named in the error), never misread. Version 2 added
-/// [`StoredUser::warm`]; a version-1 row still loads, without it
-/// ([`Store::load`]).
-pub const STATE_VERSION: u32 = 2;
+/// [`StoredUser::warm`], version 3 [`StoredUser::settings`]; older rows
+/// still load, without them ([`Store::load`]).
+pub const STATE_VERSION: u32 = 3;
 
 /// The oldest state version [`Store::load`] reads: version 1 is version 2
-/// without the trailing [`StoredUser::warm`].
+/// without the trailing [`StoredUser::warm`], version 2 is version 3
+/// without the trailing [`StoredUser::settings`].
 const OLDEST_STATE_VERSION: u32 = 1;
 
 /// Version of the table layout, kept in the `meta` table.
@@ -127,8 +128,44 @@ pub struct StoredUser {
     pub rng: StoredRng,
     /// The warm refits' memory; `None` in a version-1 row (the user's next
     /// refit is then a full search, and a warm refit starts from the final
-    /// fit). Last, so that a version-1 encoding is this one without it.
+    /// fit). After it only [`StoredUser::settings`], so that a version-1
+    /// encoding is version 2's without it.
     pub warm: Option<StoredWarm>,
+    /// What the control API set for this user (a forced model, a refit
+    /// policy), kept across leaving and coming back and across restarts;
+    /// `None` when nothing was set, and in rows before version 3. Last, so
+    /// that a version-2 encoding is this one without it.
+    pub settings: Option<StoredSettings>,
+}
+
+/// A user's settings from the control API, over the service's configured
+/// ones (see [`StoredUser::settings`]); each `None` follows the configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StoredSettings {
+    /// `ForceModel`: the model fitted, or back to the automatic choice.
+    pub model: Option<StoredModelChoice>,
+    /// `SetRefitPolicy`.
+    pub refit: Option<StoredRefit>,
+}
+
+/// A model choice as stored (its own type, so that the engine's
+/// configuration types can change without changing the encoding).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StoredModelChoice {
+    /// The automatic choice.
+    Auto,
+    /// Always this model.
+    Fixed(ModelKind),
+}
+
+/// A refit policy as stored: after this many new samples, after this many
+/// seconds; both `None` refits on every new sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StoredRefit {
+    /// Refit after this many new samples.
+    pub every_samples: Option<u32>,
+    /// Refit after this many seconds.
+    pub every_seconds: Option<f64>,
 }
 
 /// One line of [`Store::list`].
@@ -431,11 +468,10 @@ impl Store {
             )));
         }
         let mut blob = blob;
-        if version == 1 {
-            // Version 1 lacks the trailing `warm`: postcard encodes structs
-            // as their fields in order and `None` as the single byte 0.
-            blob.push(0);
-        }
+        // Version 1 lacks the trailing `warm` and `settings`, version 2 the
+        // trailing `settings`: postcard encodes structs as their fields in
+        // order and `None` as the single byte 0.
+        blob.extend(std::iter::repeat_n(0, (STATE_VERSION - version) as usize));
         let mut user: StoredUser =
             postcard::from_bytes(&blob).map_err(|e| corrupt(format!("cannot decode: {e}")))?;
         user.version = STATE_VERSION;
@@ -538,8 +574,8 @@ fn group_id(name: &str) -> std::io::Result<u32> {
 }
 
 impl StoredUser {
-    /// The stored form of a calibrator's `state`; `name_of` gives the name
-    /// of each label.
+    /// The stored form of a calibrator's `state`, without settings (the
+    /// caller adds them); `name_of` gives the name of each label.
     pub fn from_state<'n>(
         id: &str,
         state: &CalibratorState,
@@ -588,6 +624,7 @@ impl StoredUser {
                 warm_refits: state.warm_refits,
                 accepted_at_full: state.accepted_at_full,
             }),
+            settings: None,
             chosen: state.chosen,
             refits_since_choice: state.refits_since_choice,
             size_at_choice: state.size_at_choice as u64,
@@ -680,6 +717,13 @@ mod tests {
                 warm_refits: 3,
                 accepted_at_full: n as u64 + 5,
             }),
+            settings: Some(StoredSettings {
+                model: Some(StoredModelChoice::Fixed(ModelKind::LinGazeReg)),
+                refit: Some(StoredRefit {
+                    every_samples: Some(7),
+                    every_seconds: None,
+                }),
+            }),
         }
     }
 
@@ -744,6 +788,7 @@ mod tests {
             loaded,
             StoredUser {
                 warm: None,
+                settings: None,
                 ..now.clone()
             }
         );
@@ -753,17 +798,45 @@ mod tests {
         assert!(!fit.warm);
         assert_eq!((state.warm_refits, state.accepted_at_full), (0, 0));
 
-        let v3 = StoredUserV1 {
-            version: 3,
+        let v4 = StoredUserV1 {
+            version: 4,
             id: "bob".into(),
             ..v1
         };
-        insert(&store, "bob", postcard::to_allocvec(&v3).unwrap());
+        insert(&store, "bob", postcard::to_allocvec(&v4).unwrap());
         let e = store.load("bob").unwrap_err().to_string();
-        assert!(e.contains("user bob") && e.contains("state version 3"), "{e}");
+        assert!(e.contains("user bob") && e.contains("state version 4"), "{e}");
         // Rewritten, the version-1 user is stored as the current version.
         store.save([&loaded]).unwrap();
         assert_eq!(store.load("ann").unwrap(), Some(loaded));
+    }
+
+    /// A row written by a version-2 build (version 3 without the trailing
+    /// settings: the same encoding less its last byte, `None`) loads with
+    /// no settings and everything else as written.
+    #[test]
+    fn version_2_rows_load_without_settings() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("store.sqlite"), 0o600).unwrap();
+        let now = StoredUser {
+            settings: None,
+            ..user("cid", 5)
+        };
+        let mut v2 = postcard::to_allocvec(&StoredUser {
+            version: 2,
+            ..now.clone()
+        })
+        .unwrap();
+        assert_eq!(v2.pop(), Some(0), "settings: None is the last byte");
+        store
+            .conn
+            .execute(
+                "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
+                 VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
+                params!["cid", v2],
+            )
+            .unwrap();
+        assert_eq!(store.load("cid").unwrap(), Some(now));
     }
 
     #[test]
@@ -928,6 +1001,13 @@ mod tests {
         let back = StoredUser::from_state("ann", &state, 3, stored.rng, stored.updated_unix_ms, |id| {
             names[id.0 as usize].as_str()
         });
-        assert_eq!(back, stored);
+        // The settings are the service's (`calib.rs`), not the calibrator state's.
+        assert_eq!(
+            back,
+            StoredUser {
+                settings: None,
+                ..stored
+            }
+        );
     }
 }
