@@ -22,7 +22,8 @@ pub struct ControlArgs {
     /// The service-name prefix of the deployment (overrides the file's; default `gazecal`).
     #[arg(long, global = true, value_name = "P")]
     prefix: Option<String>,
-    /// How long to wait for each answer, seconds.
+    /// How long to wait for an answer, seconds (a write the service answers busy, which
+    /// changed nothing, is asked again for as long).
     #[arg(long, global = true, value_name = "S", default_value_t = 5.0)]
     timeout: f64,
 }
@@ -186,17 +187,27 @@ impl Session {
     /// service's reason.
     fn ask(&mut self, request: ControlRequest) -> Result<ControlResponse> {
         let op = request.op().context("invalid control request")?;
-        let response = self
-            .client
-            .ask(request, self.timeout)
-            .with_context(|| format!("asking the service {:?} ({op:?})", self.prefix))?;
+        let started = std::time::Instant::now();
+        let response = loop {
+            let response = self
+                .client
+                .ask(request, self.timeout)
+                .with_context(|| format!("asking the service {:?} ({op:?})", self.prefix))?;
+            // Busy changed nothing: asked again while the timeout lasts.
+            if response.status() != Ok(Status::Busy) || started.elapsed() >= self.timeout {
+                break response;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
         match response.status() {
             Ok(Status::Ok) => Ok(response),
             status => {
                 let who = request.user.as_str().unwrap_or("");
                 let what = match status {
                     Ok(Status::UnknownUser) => format!("the service serves no user {who:?}"),
-                    Ok(Status::Busy) => "the service is busy; nothing changed, try again".to_owned(),
+                    Ok(Status::Busy) => {
+                        format!("the service stayed busy for {:?}; nothing changed", self.timeout)
+                    }
                     other => format!("the service refused: {other:?}"),
                 };
                 let message = response.message().unwrap_or("");

@@ -41,7 +41,7 @@ enum UsersCommand {
         json: bool,
     },
     /// One user's whole stored calibration as JSON on stdout (parameters, model choice,
-    /// samples with their target names, generator position).
+    /// samples with their target names, generator position, control settings).
     Export {
         /// The user's id.
         id: String,

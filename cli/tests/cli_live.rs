@@ -452,3 +452,69 @@ fn control_reads_and_changes_a_running_service() {
     assert!(!status.success());
     assert!(stderr.contains("no service is running"), "{stderr}");
 }
+
+/// A stand-in control server on `prefix` that answers the first `busy`
+/// requests `Busy` and the rest `Ok`, until `stop`; the requests it got.
+fn busy_server(
+    prefix: &str,
+    busy: usize,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<usize> {
+    use gazecal_ipc_types::{qos, ControlRequest, ControlResponse, ServiceNames, Status};
+    use iceoryx2::prelude::*;
+    let names = ServiceNames::new(prefix).unwrap();
+    let (ready, is_ready) = std::sync::mpsc::channel();
+    let server = std::thread::spawn(move || {
+        let node = gazecal_clients::transport::node("cli-busy-server").unwrap();
+        let name: ServiceName = names.control().try_into().unwrap();
+        let service = qos::CONTROL
+            .apply(
+                node.service_builder(&name)
+                    .request_response::<ControlRequest, ControlResponse>(),
+            )
+            .open_or_create()
+            .unwrap();
+        let server = service.server_builder().create().unwrap();
+        ready.send(()).unwrap();
+        let mut seen = 0;
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            while let Some(active) = server.receive().unwrap() {
+                seen += 1;
+                let status = if seen <= busy { Status::Busy } else { Status::Ok };
+                active.send_copy(ControlResponse::reply(&active, status)).unwrap();
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        seen
+    });
+    is_ready.recv().unwrap();
+    server
+}
+
+#[test]
+fn control_asks_a_busy_service_again_within_its_timeout() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    // Busy twice, then done: the write succeeds after three requests.
+    let prefix = unique_prefix("control-busy");
+    let stop = Arc::new(AtomicBool::new(false));
+    let server = busy_server(&prefix, 2, stop.clone());
+    let (status, stdout, stderr) = control(&prefix, &["reset", "p1"]);
+    stop.store(true, Ordering::Relaxed);
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.starts_with("reset \"p1\""), "{stdout}");
+    assert_eq!(server.join().unwrap(), 3);
+
+    // Busy for good: it gives up at the timeout and says nothing changed.
+    let prefix = unique_prefix("control-busy-for-good");
+    let stop = Arc::new(AtomicBool::new(false));
+    let server = busy_server(&prefix, usize::MAX, stop.clone());
+    let (status, _, stderr) = control(&prefix, &["--timeout", "0.5", "reset", "p1"]);
+    stop.store(true, Ordering::Relaxed);
+    assert!(!status.success());
+    assert!(
+        stderr.contains("stayed busy") && stderr.contains("nothing changed"),
+        "{stderr}"
+    );
+    assert!(server.join().unwrap() >= 2, "asked again before giving up");
+}
