@@ -55,13 +55,16 @@ enum ControlCommand {
         json: bool,
     },
     /// Forget a served user's calibration samples and model: they learn afresh from their
-    /// next frame (the store follows at the service's next save).
+    /// next frame (the store follows at the service's next save). A forced model and refit
+    /// policy are kept.
     Reset {
         /// The user's id.
         id: String,
     },
-    /// Fix a served user's model, or give the choice back to the service (`auto`). Kept with
-    /// the user's calibration, in the store too: it outlasts a leave and a restart.
+    /// Fix a served user's model, or give the choice back to the service (`auto`, also over
+    /// a fixed model in the configuration). Kept with the user's calibration, in the store
+    /// too: it outlasts a leave, a restart and a change of the configuration (another
+    /// `force`, or `gazecal users delete`, undoes it).
     Force {
         /// The user's id.
         id: String,
@@ -74,7 +77,7 @@ enum ControlCommand {
     RefitPolicy {
         /// Only this served user (default: every user in the service's memory now; users new
         /// to the service start with the configured policy, and users in the store keep theirs).
-        /// Kept with the user's calibration, in the store too.
+        /// Kept with the user's calibration, in the store too, over the configuration's.
         #[arg(long, value_name = "ID")]
         user: Option<String>,
         /// Refit after this many new samples (0: no count trigger).
@@ -112,12 +115,15 @@ pub fn run(args: &ControlArgs) -> Result<()> {
     if let Some(prefix) = &args.prefix {
         config.prefix = prefix.clone();
     }
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        bail!(
-            "--timeout must be a positive number of seconds, not {}",
-            args.timeout
-        );
-    }
+    let timeout = Duration::try_from_secs_f64(args.timeout)
+        .ok()
+        .filter(|t| !t.is_zero())
+        .with_context(|| {
+            format!(
+                "--timeout must be a positive number of seconds, not {}",
+                args.timeout
+            )
+        })?;
     let prefix = config.prefix;
     let Some(client) = ControlClient::connect(&prefix)? else {
         bail!("no service is running with prefix {prefix:?} (start it with `gazecal serve`)");
@@ -125,7 +131,7 @@ pub fn run(args: &ControlArgs) -> Result<()> {
     let mut session = Session {
         client,
         prefix,
-        timeout: Duration::from_secs_f64(args.timeout),
+        timeout,
     };
     match &args.command {
         ControlCommand::List { json } => session.list(*json),
@@ -189,28 +195,34 @@ impl Session {
         let op = request.op().context("invalid control request")?;
         let started = std::time::Instant::now();
         let response = loop {
+            let left = self.timeout.saturating_sub(started.elapsed());
             let response = self
                 .client
-                .ask(request, self.timeout)
+                .ask(request, left)
                 .with_context(|| format!("asking the service {:?} ({op:?})", self.prefix))?;
             // Busy changed nothing: asked again while the timeout lasts.
-            if response.status() != Ok(Status::Busy) || started.elapsed() >= self.timeout {
+            let pause = Duration::from_millis(50);
+            if response.status() != Ok(Status::Busy) || started.elapsed() + pause >= self.timeout {
                 break response;
             }
-            std::thread::sleep(Duration::from_millis(50));
+            std::thread::sleep(pause);
         };
         match response.status() {
             Ok(Status::Ok) => Ok(response),
             status => {
                 let who = request.user.as_str().unwrap_or("");
-                let what = match status {
+                let what = match &status {
                     Ok(Status::UnknownUser) => format!("the service serves no user {who:?}"),
                     Ok(Status::Busy) => {
                         format!("the service stayed busy for {:?}; nothing changed", self.timeout)
                     }
                     other => format!("the service refused: {other:?}"),
                 };
-                let message = response.message().unwrap_or("");
+                // The service's text for Busy says to retry: done above.
+                let message = match &status {
+                    Ok(Status::Busy) => "",
+                    _ => response.message().unwrap_or(""),
+                };
                 if message.is_empty() {
                     bail!("{op:?}: {what}")
                 }

@@ -148,15 +148,21 @@ fn delete(path: &std::path::Path, prefix: &str, id: &str) -> Result<()> {
             user,
             ..ControlRequest::new(ControlOp::DeleteUser)
         };
-        let response = client
-            .ask(request, Duration::from_secs(5))
-            .with_context(|| format!("asking the service {prefix:?} to delete {id:?}"))?;
+        // Busy deleted nothing: asked again for up to 5 s, as `gazecal control` does.
+        let timeout = Duration::from_secs(5);
+        let asked = Instant::now();
+        let response = loop {
+            let response = client
+                .ask(request, timeout.saturating_sub(asked.elapsed()))
+                .with_context(|| format!("asking the service {prefix:?} to delete {id:?}"))?;
+            if response.status() != Ok(Status::Busy) || asked.elapsed() >= timeout {
+                break response;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
         match response.status() {
             Ok(Status::Ok) => {}
-            Ok(Status::Busy) => bail!(
-                "the service is busy and deleted nothing; try again ({})",
-                response.message().unwrap_or("")
-            ),
+            Ok(Status::Busy) => bail!("the service stayed busy for {timeout:?} and deleted nothing"),
             status => bail!(
                 "the service refused to delete {id:?}: {status:?} {}",
                 response.message().unwrap_or("")

@@ -1,6 +1,7 @@
 //! The calibration store: one SQLite file per deployment holding each
 //! user's learned calibration (model, parameters, sample set, the position
-//! of their random generator), so that a restarted service — also after
+//! of their random generator) and what the control API set for them (a
+//! forced model, a refit policy), so that a restarted service — also after
 //! `kill -9` — and a returning user resume instead of starting cold.
 //!
 //! Why SQLite (through `rusqlite`, bundled): it is transactional and
@@ -95,6 +96,25 @@ pub struct StoredRng {
     pub word_pos: u128,
 }
 
+/// The stored encoding of `user`: version 2's (the current one without
+/// its trailing `settings`, which older builds read) when the user has no
+/// settings, else the current version's.
+fn encode(user: &StoredUser) -> Result<Vec<u8>, postcard::Error> {
+    if user.settings.is_some() {
+        return postcard::to_allocvec(&StoredUser {
+            version: STATE_VERSION,
+            ..user.clone()
+        });
+    }
+    let mut blob = postcard::to_allocvec(&StoredUser {
+        version: 2,
+        ..user.clone()
+    })?;
+    // `settings: None`, the last field, is the last byte.
+    blob.pop();
+    Ok(blob)
+}
+
 /// Everything stored of one user.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StoredUser {
@@ -149,8 +169,10 @@ pub struct StoredSettings {
 }
 
 /// A model choice as stored (its own type, so that the engine's
-/// configuration types can change without changing the encoding).
+/// configuration types can change without changing the encoding; the
+/// encoding is the variant's index, so variants may only be added last).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum StoredModelChoice {
     /// The automatic choice.
     Auto,
@@ -413,7 +435,7 @@ impl Store {
                     id: user.id.clone(),
                     problem: format!("cannot encode: {e}"),
                 };
-                let blob = postcard::to_allocvec(user).map_err(encode_error)?;
+                let blob = encode(user).map_err(encode_error)?;
                 let fit = user
                     .fit
                     .map(|f| postcard::to_allocvec(&f))
@@ -471,7 +493,14 @@ impl Store {
         // Version 1 lacks the trailing `warm` and `settings`, version 2 the
         // trailing `settings`: postcard encodes structs as their fields in
         // order and `None` as the single byte 0.
-        blob.extend(std::iter::repeat_n(0, (STATE_VERSION - version) as usize));
+        // One byte per trailing `None` the row's version lacks; a version
+        // that adds anything else must say here how to read older rows.
+        let missing_nones = match version {
+            1 => 2, // warm, settings
+            2 => 1, // settings
+            _ => 0,
+        };
+        blob.extend(std::iter::repeat_n(0, missing_nones));
         let mut user: StoredUser =
             postcard::from_bytes(&blob).map_err(|e| corrupt(format!("cannot decode: {e}")))?;
         user.version = STATE_VERSION;
@@ -798,45 +827,86 @@ mod tests {
         assert!(!fit.warm);
         assert_eq!((state.warm_refits, state.accepted_at_full), (0, 0));
 
-        let v4 = StoredUserV1 {
-            version: 4,
+        let next = StoredUserV1 {
+            version: STATE_VERSION + 1,
             id: "bob".into(),
             ..v1
         };
-        insert(&store, "bob", postcard::to_allocvec(&v4).unwrap());
+        insert(&store, "bob", postcard::to_allocvec(&next).unwrap());
         let e = store.load("bob").unwrap_err().to_string();
-        assert!(e.contains("user bob") && e.contains("state version 4"), "{e}");
+        let version = format!("state version {}", STATE_VERSION + 1);
+        assert!(e.contains("user bob") && e.contains(&version), "{e}");
         // Rewritten, the version-1 user is stored as the current version.
         store.save([&loaded]).unwrap();
         assert_eq!(store.load("ann").unwrap(), Some(loaded));
     }
 
-    /// A row written by a version-2 build (version 3 without the trailing
-    /// settings: the same encoding less its last byte, `None`) loads with
-    /// no settings and everything else as written.
+    /// The version-2 layout, written out here independently of
+    /// [`StoredUser`]: version 1's and the warm memory.
+    #[derive(Serialize)]
+    struct StoredUserV2 {
+        v1: StoredUserV1,
+        warm: Option<StoredWarm>,
+    }
+
+    /// The stored encoding's version of `id`, read from its raw row.
+    fn row_version(store: &Store, id: &str) -> u32 {
+        let blob: Vec<u8> = store
+            .conn
+            .query_row("SELECT state FROM users WHERE id = ?1", params![id], |row| {
+                row.get(0)
+            })
+            .unwrap();
+        postcard::take_from_bytes::<u32>(&blob).unwrap().0
+    }
+
+    /// A row written by a version-2 build loads with no settings and
+    /// everything else as written; a user without settings is still
+    /// written as version 2 (which such a build reads), one with settings
+    /// as version 3.
     #[test]
-    fn version_2_rows_load_without_settings() {
+    fn version_2_rows_load_without_settings_and_are_still_written() {
         let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(&dir.path().join("store.sqlite"), 0o600).unwrap();
+        let mut store = Store::open(&dir.path().join("store.sqlite"), 0o600).unwrap();
         let now = StoredUser {
             settings: None,
             ..user("cid", 5)
         };
-        let mut v2 = postcard::to_allocvec(&StoredUser {
-            version: 2,
-            ..now.clone()
-        })
-        .unwrap();
-        assert_eq!(v2.pop(), Some(0), "settings: None is the last byte");
+        let v2 = StoredUserV2 {
+            v1: StoredUserV1 {
+                version: 2,
+                id: now.id.clone(),
+                generation: now.generation,
+                updated_unix_ms: now.updated_unix_ms,
+                fit: now.fit,
+                chosen: now.chosen,
+                refits_since_choice: now.refits_since_choice,
+                size_at_choice: now.size_at_choice,
+                new_samples: now.new_samples,
+                last_refit: now.last_refit,
+                accepted: now.accepted,
+                labels: now.labels.clone(),
+                samples: now.samples.clone(),
+                rng: now.rng,
+            },
+            warm: now.warm,
+        };
         store
             .conn
             .execute(
                 "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
                  VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
-                params!["cid", v2],
+                params!["cid", postcard::to_allocvec(&v2).unwrap()],
             )
             .unwrap();
+        assert_eq!(store.load("cid").unwrap(), Some(now.clone()));
+
+        let set = user("dan", 4);
+        assert!(set.settings.is_some());
+        store.save([&now, &set]).unwrap();
+        assert_eq!((row_version(&store, "cid"), row_version(&store, "dan")), (2, 3));
         assert_eq!(store.load("cid").unwrap(), Some(now));
+        assert_eq!(store.load("dan").unwrap(), Some(set));
     }
 
     #[test]
@@ -889,9 +959,20 @@ mod tests {
             .mode()
             & 0o777;
         assert_eq!(dir_mode, 0o700);
-        let mut bad = user("eve", 2);
-        bad.version = 99;
-        store.save([&bad]).unwrap();
+        // A row of a version this build does not know (`save` writes only
+        // versions it does).
+        let bad = StoredUser {
+            version: 99,
+            ..user("eve", 2)
+        };
+        store
+            .conn
+            .execute(
+                "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
+                 VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
+                params!["eve", postcard::to_allocvec(&bad).unwrap()],
+            )
+            .unwrap();
         let e = store.load("eve").unwrap_err().to_string();
         assert!(e.contains("user eve") && e.contains("version 99"), "{e}");
     }

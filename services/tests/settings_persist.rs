@@ -5,21 +5,24 @@
 mod common;
 
 use common::simulate;
+use gazecal_engine::ModelKind;
 use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode};
 use gazecal_service::messages::{Inbound, Outbound};
+use gazecal_service::store::{Store, StoredModelChoice, StoredSettings};
 use gazecal_simulator::Scenario;
 use std::path::Path;
 
 /// Feeds `recording` to a calibration on the store in `dir`, forcing
 /// `force` on `user` right after they join (if any), then closes the store
-/// as the service does when it stops; the model of `user`'s last update.
-fn session(dir: &Path, recording: &Path, user: Id, force: Option<ModelCode>) -> u32 {
+/// as the service does when it stops; the model of `user`'s last update,
+/// and how many of their updates came from fits in this session.
+fn session(dir: &Path, recording: &Path, user: Id, force: Option<ModelCode>) -> (u32, usize) {
     let mut core = common::calibration_with_store(dir);
-    let mut model = None;
+    let mut updates = Vec::new();
     let mut out = |o: Outbound| {
         if let Outbound::Params { params, .. } = o {
             if params.user == user {
-                model = Some(params.model);
+                updates.push(params);
             }
         }
     };
@@ -33,21 +36,42 @@ fn session(dir: &Path, recording: &Path, user: Id, force: Option<ModelCode>) -> 
     };
     common::feed_calibration_with(recording, &mut core, &mut out, true, &mut after_join);
     core.close_store();
-    model.expect("the user's parameters were published")
+    let last = updates.last().expect("the user's parameters were published");
+    // The first update is the model they joined with.
+    let fits = updates
+        .iter()
+        .filter(|p| p.generation > updates[0].generation)
+        .count();
+    (last.model, fits)
 }
 
 /// The model of p1's last update in a second session after a first in
 /// which p1's model was forced to `force` (or not).
-fn second_session_model(force: Option<ModelCode>) -> u32 {
+fn second_session_model(force: Option<(ModelCode, ModelKind)>) -> u32 {
     let dir = tempfile::tempdir().unwrap();
     let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
     let second = simulate(dir.path(), "second.jsonl", Scenario::Meeting4, 22, 30.0);
     let p1 = Id::new("p1").unwrap();
-    let model = session(dir.path(), &first, p1, force);
-    if let Some(forced) = force {
-        assert_eq!(model, forced.code(), "the force applies in the first session");
+    let (model, _) = session(dir.path(), &first, p1, force.map(|(code, _)| code));
+    let stored = Store::open_read_only(&dir.path().join("store.sqlite"))
+        .unwrap()
+        .load("p1")
+        .unwrap()
+        .expect("p1 is stored");
+    match force {
+        Some((code, kind)) => {
+            assert_eq!(model, code.code(), "the force applies in the first session");
+            let settings = StoredSettings {
+                model: Some(StoredModelChoice::Fixed(kind)),
+                refit: None,
+            };
+            assert_eq!(stored.settings, Some(settings), "stored with p1");
+        }
+        None => assert_eq!(stored.settings, None),
     }
-    session(dir.path(), &second, p1, None)
+    let (model, fits) = session(dir.path(), &second, p1, None);
+    assert!(fits > 0, "p1 was refitted in the second session");
+    model
 }
 
 #[test]
@@ -57,13 +81,13 @@ fn a_forced_model_outlasts_a_restart() {
     // A model the automatic choice did not take, so that only the stored
     // setting explains it.
     let forced = if automatic == ModelCode::LinGaze.code() {
-        ModelCode::LinHeadGazeReg
+        (ModelCode::LinHeadGazeReg, ModelKind::LinHeadGazeReg)
     } else {
-        ModelCode::LinGaze
+        (ModelCode::LinGaze, ModelKind::LinGaze)
     };
     assert_eq!(
         second_session_model(Some(forced)),
-        forced.code(),
-        "p1 resumed with the forced model"
+        forced.0.code(),
+        "p1's refits after the restart use the forced model"
     );
 }
