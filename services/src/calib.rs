@@ -525,6 +525,11 @@ impl Calibration {
     fn control(&mut self, request: &ControlRequest, out: &mut impl FnMut(Outbound)) {
         let Ok(op) = request.op() else { return };
         let named = request.user.as_str().ok().filter(|name| !name.is_empty());
+        if named.is_some() && self.deferred.iter().any(|r| r.user == request.user) {
+            // After the user's deferred requests, in order (a delete too).
+            self.defer(request);
+            return;
+        }
         if let (ControlOp::DeleteUser, Some(name)) = (op, named) {
             self.delete_user(name, out);
             return;

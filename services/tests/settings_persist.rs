@@ -1,6 +1,9 @@
-//! What the control API set for a user — a forced model — is stored with
-//! their calibration: after a restart of the service (here its calibration
-//! thread's state, on the same store), the user's fits still use it.
+//! What the control API set for a user — a forced model, a refit policy —
+//! is stored with their calibration: after a restart of the service (here
+//! its calibration thread's state, on the same store), the user's fits
+//! still use it; a reset keeps it, a delete drops it, and requests for a
+//! user are done in the order they came (also while they wait for the
+//! user's first frame).
 
 mod common;
 
@@ -8,15 +11,15 @@ use common::simulate;
 use gazecal_engine::ModelKind;
 use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode};
 use gazecal_service::messages::{Inbound, Outbound};
-use gazecal_service::store::{Store, StoredModelChoice, StoredSettings};
+use gazecal_service::store::{Store, StoredModelChoice, StoredRefit, StoredSettings};
 use gazecal_simulator::Scenario;
 use std::path::Path;
 
-/// Feeds `recording` to a calibration on the store in `dir`, forcing
-/// `force` on `user` right after they join (if any), then closes the store
+/// Feeds `recording` to a calibration on the store in `dir`, handing it
+/// `requests` (for `user`) right after `user` joins, then closes the store
 /// as the service does when it stops; the model of `user`'s last update,
 /// and how many of their updates came from fits in this session.
-fn session(dir: &Path, recording: &Path, user: Id, force: Option<ModelCode>) -> (u32, usize) {
+fn session(dir: &Path, recording: &Path, user: Id, requests: &[ControlRequest]) -> (u32, usize) {
     let mut core = common::calibration_with_store(dir);
     let mut updates = Vec::new();
     let mut out = |o: Outbound| {
@@ -26,13 +29,9 @@ fn session(dir: &Path, recording: &Path, user: Id, force: Option<ModelCode>) -> 
             }
         }
     };
-    let mut after_join = |joined: Id| match force {
-        Some(code) if joined == user => vec![Inbound::Control(ControlRequest {
-            user,
-            model: code.code(),
-            ..ControlRequest::new(ControlOp::ForceModel)
-        })],
-        _ => Vec::new(),
+    let mut after_join = |joined: Id| match joined == user {
+        true => requests.iter().map(|r| Inbound::Control(*r)).collect(),
+        false => Vec::new(),
     };
     common::feed_calibration_with(recording, &mut core, &mut out, true, &mut after_join);
     core.close_store();
@@ -45,6 +44,25 @@ fn session(dir: &Path, recording: &Path, user: Id, force: Option<ModelCode>) -> 
     (last.model, fits)
 }
 
+/// A request that forces `user`'s model to `code`.
+fn forcing(user: Id, code: ModelCode) -> ControlRequest {
+    ControlRequest {
+        user,
+        model: code.code(),
+        ..ControlRequest::new(ControlOp::ForceModel)
+    }
+}
+
+/// The settings stored with `user` in the store in `dir`.
+fn stored_settings(dir: &Path, user: &str) -> Option<StoredSettings> {
+    Store::open_read_only(&dir.join("store.sqlite"))
+        .unwrap()
+        .load(user)
+        .unwrap()
+        .expect("the user is stored")
+        .settings
+}
+
 /// The model of p1's last update in a second session after a first in
 /// which p1's model was forced to `force` (or not).
 fn second_session_model(force: Option<(ModelCode, ModelKind)>) -> u32 {
@@ -52,12 +70,9 @@ fn second_session_model(force: Option<(ModelCode, ModelKind)>) -> u32 {
     let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
     let second = simulate(dir.path(), "second.jsonl", Scenario::Meeting4, 22, 30.0);
     let p1 = Id::new("p1").unwrap();
-    let (model, _) = session(dir.path(), &first, p1, force.map(|(code, _)| code));
-    let stored = Store::open_read_only(&dir.path().join("store.sqlite"))
-        .unwrap()
-        .load("p1")
-        .unwrap()
-        .expect("p1 is stored");
+    let requests: Vec<ControlRequest> = force.iter().map(|(code, _)| forcing(p1, *code)).collect();
+    let (model, _) = session(dir.path(), &first, p1, &requests);
+    let stored = stored_settings(dir.path(), "p1");
     match force {
         Some((code, kind)) => {
             assert_eq!(model, code.code(), "the force applies in the first session");
@@ -65,11 +80,11 @@ fn second_session_model(force: Option<(ModelCode, ModelKind)>) -> u32 {
                 model: Some(StoredModelChoice::Fixed(kind)),
                 refit: None,
             };
-            assert_eq!(stored.settings, Some(settings), "stored with p1");
+            assert_eq!(stored, Some(settings), "stored with p1");
         }
-        None => assert_eq!(stored.settings, None),
+        None => assert_eq!(stored, None),
     }
-    let (model, fits) = session(dir.path(), &second, p1, None);
+    let (model, fits) = session(dir.path(), &second, p1, &[]);
     assert!(fits > 0, "p1 was refitted in the second session");
     model
 }
@@ -89,5 +104,57 @@ fn a_forced_model_outlasts_a_restart() {
         second_session_model(Some(forced)),
         forced.0.code(),
         "p1's refits after the restart use the forced model"
+    );
+}
+
+/// A refit policy is stored too, and kept by a reset and across a session
+/// that does not touch it; a delete drops what was set before it.
+#[test]
+fn a_reset_keeps_the_settings_and_a_delete_drops_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 23, 20.0);
+    let second = simulate(dir.path(), "second.jsonl", Scenario::Meeting4, 24, 20.0);
+    let p1 = Id::new("p1").unwrap();
+    let request = |op| ControlRequest {
+        user: p1,
+        ..ControlRequest::new(op)
+    };
+    let every_sample = ControlRequest {
+        refit_every_samples: 1,
+        ..request(ControlOp::SetRefitPolicy)
+    };
+    session(
+        dir.path(),
+        &first,
+        p1,
+        &[every_sample, request(ControlOp::ResetUser)],
+    );
+    let expected = Some(StoredSettings {
+        model: None,
+        refit: Some(StoredRefit {
+            every_samples: Some(1),
+            every_seconds: None,
+        }),
+    });
+    assert_eq!(
+        stored_settings(dir.path(), "p1"),
+        expected,
+        "set, then kept by the reset"
+    );
+    session(dir.path(), &second, p1, &[]);
+    assert_eq!(
+        stored_settings(dir.path(), "p1"),
+        expected,
+        "kept by a session without requests"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 23, 20.0);
+    let forced = forcing(p1, ModelCode::LinGaze);
+    session(dir.path(), &first, p1, &[forced, request(ControlOp::DeleteUser)]);
+    assert_eq!(
+        stored_settings(dir.path(), "p1"),
+        None,
+        "the delete came after the force"
     );
 }
