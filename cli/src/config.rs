@@ -22,6 +22,19 @@ pub enum ConfigCommand {
 }
 
 /// Runs `gazecal config …`.
+/// The service's configuration as the commands that take `--config FILE` and `--prefix P`
+/// see it: the file's (default: the built-in one), with the prefix overridden when given.
+pub fn service_config(file: Option<&std::path::Path>, prefix: Option<&str>) -> anyhow::Result<ServiceConfig> {
+    let mut config = match file {
+        Some(path) => ServiceConfig::load(path).context("bad --config")?,
+        None => ServiceConfig::default(),
+    };
+    if let Some(prefix) = prefix {
+        config.prefix = prefix.to_owned();
+    }
+    Ok(config)
+}
+
 pub fn run(command: &ConfigCommand) -> anyhow::Result<()> {
     match command {
         ConfigCommand::Default => {

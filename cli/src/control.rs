@@ -6,7 +6,6 @@
 use anyhow::{bail, Context, Result};
 use gazecal_clients::control::ControlClient;
 use gazecal_ipc_types::{ControlOp, ControlRequest, ControlResponse, Id, ModelCode, RejectReason, Status};
-use gazecal_service::ServiceConfig;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -108,13 +107,7 @@ fn parse_model(name: &str) -> Result<ModelCode, String> {
 
 /// Runs `gazecal control …`.
 pub fn run(args: &ControlArgs) -> Result<()> {
-    let mut config = match &args.config {
-        Some(path) => ServiceConfig::load(path).context("bad --config")?,
-        None => ServiceConfig::default(),
-    };
-    if let Some(prefix) = &args.prefix {
-        config.prefix = prefix.clone();
-    }
+    let config = crate::config::service_config(args.config.as_deref(), args.prefix.as_deref())?;
     let timeout = Duration::try_from_secs_f64(args.timeout)
         .ok()
         .filter(|t| !t.is_zero())
@@ -193,20 +186,10 @@ impl Session {
     /// service's reason.
     fn ask(&mut self, request: ControlRequest) -> Result<ControlResponse> {
         let op = request.op().context("invalid control request")?;
-        let started = std::time::Instant::now();
-        let response = loop {
-            let left = self.timeout.saturating_sub(started.elapsed());
-            let response = self
-                .client
-                .ask(request, left)
-                .with_context(|| format!("asking the service {:?} ({op:?})", self.prefix))?;
-            // Busy changed nothing: asked again while the timeout lasts.
-            let pause = Duration::from_millis(50);
-            if response.status() != Ok(Status::Busy) || started.elapsed() + pause >= self.timeout {
-                break response;
-            }
-            std::thread::sleep(pause);
-        };
+        let response = self
+            .client
+            .ask_while_busy(request, self.timeout)
+            .with_context(|| format!("asking the service {:?} ({op:?})", self.prefix))?;
         match response.status() {
             Ok(Status::Ok) => Ok(response),
             status => {

@@ -1,7 +1,7 @@
 //! `gazecal serve`: the calibration service in the foreground.
 
 use anyhow::Context;
-use gazecal_service::{ServiceConfig, Serving};
+use gazecal_service::Serving;
 use std::path::PathBuf;
 
 /// Options of `gazecal serve`.
@@ -30,13 +30,7 @@ pub struct ServeArgs {
 
 /// Runs the service until Ctrl-C or SIGTERM.
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
-    let mut config = match &args.config {
-        Some(path) => ServiceConfig::load(path).context("bad --config")?,
-        None => ServiceConfig::default(),
-    };
-    if let Some(prefix) = &args.prefix {
-        config.prefix = prefix.clone();
-    }
+    let mut config = crate::config::service_config(args.config.as_deref(), args.prefix.as_deref())?;
     if args.ordered {
         config.serving = Serving::Ordered;
     }

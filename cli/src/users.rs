@@ -10,7 +10,6 @@ use anyhow::{bail, Context, Result};
 use gazecal_clients::control::ControlClient;
 use gazecal_ipc_types::{ControlOp, ControlRequest, Id, Status};
 use gazecal_service::store::{Store, UserSummary};
-use gazecal_service::ServiceConfig;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -56,13 +55,7 @@ enum UsersCommand {
 
 /// Runs `gazecal users …`.
 pub fn run(args: &UsersArgs) -> Result<()> {
-    let mut config = match &args.config {
-        Some(path) => ServiceConfig::load(path).context("bad --config")?,
-        None => ServiceConfig::default(),
-    };
-    if let Some(prefix) = &args.prefix {
-        config.prefix = prefix.clone();
-    }
+    let config = crate::config::service_config(args.config.as_deref(), args.prefix.as_deref())?;
     let path = args
         .store
         .clone()
@@ -148,18 +141,10 @@ fn delete(path: &std::path::Path, prefix: &str, id: &str) -> Result<()> {
             user,
             ..ControlRequest::new(ControlOp::DeleteUser)
         };
-        // Busy deleted nothing: asked again for up to 5 s, as `gazecal control` does.
         let timeout = Duration::from_secs(5);
-        let asked = Instant::now();
-        let response = loop {
-            let response = client
-                .ask(request, timeout.saturating_sub(asked.elapsed()))
-                .with_context(|| format!("asking the service {prefix:?} to delete {id:?}"))?;
-            if response.status() != Ok(Status::Busy) || asked.elapsed() >= timeout {
-                break response;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        };
+        let response = client
+            .ask_while_busy(request, timeout)
+            .with_context(|| format!("asking the service {prefix:?} to delete {id:?}"))?;
         match response.status() {
             Ok(Status::Ok) => {}
             Ok(Status::Busy) => bail!("the service stayed busy for {timeout:?} and deleted nothing"),

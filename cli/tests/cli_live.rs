@@ -89,6 +89,32 @@ fn a_short_live_demo_runs_to_completion_with_a_summary() {
     }
 }
 
+/// `gazecal serve --no-store --prefix prefix` with `args`, once its last service (the params
+/// event) exists.
+fn serve(prefix: &str, args: &[&str]) -> Guard {
+    let mut service = Guard(
+        Command::new(BIN)
+            .args(["--log", "warn", "serve", "--no-store", "--prefix", prefix])
+            .args(args)
+            .spawn()
+            .unwrap(),
+    );
+    let params = gazecal_ipc_types::ServiceNames::new(prefix)
+        .unwrap()
+        .params()
+        .to_owned();
+    let started = Instant::now();
+    while !event_exists(&params) {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "service did not come up"
+        );
+        assert!(service.0.try_wait().unwrap().is_none(), "service exited");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    service
+}
+
 fn gaze_frames(path: &Path) -> usize {
     RecordingReader::open(path)
         .unwrap()
@@ -119,25 +145,7 @@ fn replay_into_serve_delivers_every_frame() {
     assert!(expected > 300);
 
     let prefix = unique_prefix("replay");
-    let mut service = Guard(
-        Command::new(BIN)
-            .args(["--log", "warn", "serve", "--no-store", "--prefix", &prefix])
-            .spawn()
-            .unwrap(),
-    );
-    let params = gazecal_ipc_types::ServiceNames::new(&prefix)
-        .unwrap()
-        .params()
-        .to_owned();
-    let started = Instant::now();
-    while !event_exists(&params) {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "service did not come up"
-        );
-        assert!(service.0.try_wait().unwrap().is_none(), "service exited");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut service = serve(&prefix, &[]);
     let mut stream = CorrectedStream::open(
         &prefix,
         Wake::Hybrid {
@@ -319,34 +327,8 @@ fn control_reads_and_changes_a_running_service() {
     // Users stay served through the waits below (30 s by default).
     let config = dir.path().join("gazecal.toml");
     std::fs::write(&config, "idle_timeout_s = 600.0\n").unwrap();
-    let mut service = Guard(
-        Command::new(BIN)
-            .args([
-                "--log",
-                "warn",
-                "serve",
-                "--no-store",
-                "--prefix",
-                &prefix,
-                "--config",
-            ])
-            .arg(&config)
-            .spawn()
-            .unwrap(),
-    );
-    let params = gazecal_ipc_types::ServiceNames::new(&prefix)
-        .unwrap()
-        .params()
-        .to_owned();
-    let started = Instant::now();
-    while !event_exists(&params) {
-        assert!(
-            started.elapsed() < Duration::from_secs(20),
-            "service did not come up"
-        );
-        assert!(service.0.try_wait().unwrap().is_none(), "service exited");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let config = config.to_str().unwrap();
+    let mut service = serve(&prefix, &["--config", config]);
     let mut replay = Guard(
         Command::new(BIN)
             .args(["--log", "warn", "replay"])
@@ -453,42 +435,21 @@ fn control_reads_and_changes_a_running_service() {
     assert!(stderr.contains("no service is running"), "{stderr}");
 }
 
-/// A stand-in control server on `prefix` that answers the first `busy`
-/// requests `Busy` and the rest `Ok`, until `stop`; the requests it got.
+#[path = "../../clients/tests/common/control_server.rs"]
+mod control_server;
+
+/// A stand-in control server on `prefix` that answers the first `busy` requests `Busy` and
+/// the rest `Ok`, until `stop`; how many requests it got.
 fn busy_server(
     prefix: &str,
     busy: usize,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
 ) -> std::thread::JoinHandle<usize> {
-    use gazecal_ipc_types::{qos, ControlRequest, ControlResponse, ServiceNames, Status};
-    use iceoryx2::prelude::*;
-    let names = ServiceNames::new(prefix).unwrap();
-    let (ready, is_ready) = std::sync::mpsc::channel();
-    let server = std::thread::spawn(move || {
-        let node = gazecal_clients::transport::node("cli-busy-server").unwrap();
-        let name: ServiceName = names.control().try_into().unwrap();
-        let service = qos::CONTROL
-            .apply(
-                node.service_builder(&name)
-                    .request_response::<ControlRequest, ControlResponse>(),
-            )
-            .open_or_create()
-            .unwrap();
-        let server = service.server_builder().create().unwrap();
-        ready.send(()).unwrap();
-        let mut seen = 0;
-        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            while let Some(active) = server.receive().unwrap() {
-                seen += 1;
-                let status = if seen <= busy { Status::Busy } else { Status::Ok };
-                active.send_copy(ControlResponse::reply(&active, status)).unwrap();
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        seen
+    use gazecal_ipc_types::Status;
+    let server = control_server::stand_in(prefix, stop, move |n| {
+        Some(if n <= busy { Status::Busy } else { Status::Ok })
     });
-    is_ready.recv().unwrap();
-    server
+    std::thread::spawn(move || server.join().unwrap().len())
 }
 
 #[test]

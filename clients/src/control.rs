@@ -5,7 +5,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use gazecal_ipc_types::{qos, ControlOp, ControlRequest, ControlResponse, ServiceNames};
+use gazecal_ipc_types::{qos, ControlOp, ControlRequest, ControlResponse, ServiceNames, Status};
 use iceoryx2::pending_response::PendingResponse;
 use iceoryx2::port::client::Client;
 use iceoryx2::prelude::*;
@@ -169,6 +169,21 @@ impl ControlClient {
                 reached |= self.reached_a_server();
             }
             std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// [`ask`](Self::ask), asked again (every 50 ms) while the service answers
+    /// [`Status::Busy`] — which changed nothing, so any op may be asked again — until
+    /// `timeout` in all; the last answer, `Busy` if the service stayed busy.
+    pub fn ask_while_busy(&mut self, request: ControlRequest, timeout: Duration) -> Result<ControlResponse> {
+        let started = Instant::now();
+        let pause = Duration::from_millis(50);
+        loop {
+            let response = self.ask(request, timeout.saturating_sub(started.elapsed()))?;
+            if response.status() != Ok(Status::Busy) || started.elapsed() + pause >= timeout {
+                return Ok(response);
+            }
+            std::thread::sleep(pause);
         }
     }
 

@@ -12,47 +12,12 @@ use std::time::Duration;
 
 use common::unique_prefix;
 use gazecal_clients::control::{ControlClient, RESEND_AFTER};
-use gazecal_clients::transport;
 use gazecal_ipc_types::*;
-use iceoryx2::prelude::*;
 
 /// A control server on `prefix` that drops the first request it receives without an answer
 /// and answers every later one with `Status::Ok`, until `stop`; returns the ops it received.
 fn forgetful_server(prefix: &str, stop: Arc<AtomicBool>) -> JoinHandle<Vec<ControlOp>> {
-    let names = ServiceNames::new(prefix).unwrap();
-    // iceoryx2 ports stay on the thread that made them; the test waits until the server exists.
-    let (ready, is_ready) = std::sync::mpsc::channel();
-    let server = std::thread::spawn(move || {
-        let node = transport::node("control-test-server").unwrap();
-        let name: ServiceName = names.control().try_into().unwrap();
-        let service = qos::CONTROL
-            .apply(
-                node.service_builder(&name)
-                    .request_response::<ControlRequest, ControlResponse>(),
-            )
-            .open_or_create()
-            .unwrap();
-        let server = service.server_builder().create().unwrap();
-        ready.send(()).unwrap();
-        let mut seen = Vec::new();
-        while !stop.load(Ordering::Relaxed) {
-            while let Some(active) = server.receive().unwrap() {
-                let request = *active;
-                seen.push(request.op().unwrap());
-                if seen.len() == 1 {
-                    drop(active);
-                    continue;
-                }
-                active
-                    .send_copy(ControlResponse::reply(&request, Status::Ok))
-                    .unwrap();
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        seen
-    });
-    is_ready.recv().unwrap();
-    server
+    common::control_server::stand_in(prefix, stop, |n| (n > 1).then_some(Status::Ok))
 }
 
 #[test]

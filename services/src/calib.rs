@@ -566,9 +566,9 @@ impl Calibration {
                 }
                 ControlOp::ForceModel => {
                     let kind = ModelCode::from_code(request.model).and_then(model_kind);
-                    cal.calibrator
-                        .set_model(kind.map_or(ModelChoice::Auto, ModelChoice::Fixed));
-                    cal.settings.model = Some(kind.map_or(StoredModelChoice::Auto, StoredModelChoice::Fixed));
+                    let choice = kind.map_or(StoredModelChoice::Auto, StoredModelChoice::Fixed);
+                    cal.calibrator.set_model(model_choice(choice));
+                    cal.settings.model = Some(choice);
                 }
                 ControlOp::SetRefitPolicy => {
                     let refit = StoredRefit {
@@ -577,10 +577,7 @@ impl Calibration {
                         every_seconds: (request.refit_every_seconds > 0.0)
                             .then_some(request.refit_every_seconds),
                     };
-                    cal.calibrator.set_refit_policy(RefitPolicy {
-                        every_samples: refit.every_samples,
-                        every_seconds: refit.every_seconds,
-                    });
+                    cal.calibrator.set_refit_policy(refit_policy(refit));
                     cal.settings.refit = Some(refit);
                 }
                 _ => {}
@@ -686,18 +683,28 @@ const NO_SETTINGS: StoredSettings = StoredSettings {
 /// The online configuration `config` with a user's `settings` over it.
 fn with_settings(mut config: OnlineConfig, settings: &StoredSettings) -> OnlineConfig {
     if let Some(model) = settings.model {
-        config.model = match model {
-            StoredModelChoice::Auto => ModelChoice::Auto,
-            StoredModelChoice::Fixed(kind) => ModelChoice::Fixed(kind),
-        };
+        config.model = model_choice(model);
     }
     if let Some(refit) = settings.refit {
-        config.refit = RefitPolicy {
-            every_samples: refit.every_samples,
-            every_seconds: refit.every_seconds,
-        };
+        config.refit = refit_policy(refit);
     }
     config
+}
+
+/// The engine's model choice for a stored one.
+fn model_choice(stored: StoredModelChoice) -> ModelChoice {
+    match stored {
+        StoredModelChoice::Auto => ModelChoice::Auto,
+        StoredModelChoice::Fixed(kind) => ModelChoice::Fixed(kind),
+    }
+}
+
+/// The engine's refit policy for a stored one.
+fn refit_policy(stored: StoredRefit) -> RefitPolicy {
+    RefitPolicy {
+        every_samples: stored.every_samples,
+        every_seconds: stored.every_seconds,
+    }
 }
 
 /// Tells the IPC thread (and consumers) the parameters of `cal`, or that

@@ -756,6 +756,18 @@ mod tests {
         }
     }
 
+    /// Writes `blob` as `id`'s state row directly, as another build would.
+    fn insert_raw(store: &Store, id: &str, blob: Vec<u8>) {
+        store
+            .conn
+            .execute(
+                "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
+                 VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
+                params![id, blob],
+            )
+            .unwrap();
+    }
+
     /// The version-1 layout, written out here independently of
     /// [`StoredUser`]: what a store written before warm refits holds.
     #[derive(Serialize)]
@@ -801,17 +813,7 @@ mod tests {
             samples: now.samples.clone(),
             rng: now.rng,
         };
-        let insert = |store: &Store, id: &str, blob: Vec<u8>| {
-            store
-                .conn
-                .execute(
-                    "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
-                     VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
-                    params![id, blob],
-                )
-                .unwrap();
-        };
-        insert(&store, "ann", postcard::to_allocvec(&v1).unwrap());
+        insert_raw(&store, "ann", postcard::to_allocvec(&v1).unwrap());
         let loaded = store.load("ann").unwrap().unwrap();
         assert_eq!(
             loaded,
@@ -832,7 +834,7 @@ mod tests {
             id: "bob".into(),
             ..v1
         };
-        insert(&store, "bob", postcard::to_allocvec(&next).unwrap());
+        insert_raw(&store, "bob", postcard::to_allocvec(&next).unwrap());
         let e = store.load("bob").unwrap_err().to_string();
         let version = format!("state version {}", STATE_VERSION + 1);
         assert!(e.contains("user bob") && e.contains(&version), "{e}");
@@ -891,14 +893,7 @@ mod tests {
             },
             warm: now.warm,
         };
-        store
-            .conn
-            .execute(
-                "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
-                 VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
-                params!["cid", postcard::to_allocvec(&v2).unwrap()],
-            )
-            .unwrap();
+        insert_raw(&store, "cid", postcard::to_allocvec(&v2).unwrap());
         assert_eq!(store.load("cid").unwrap(), Some(now.clone()));
 
         let set = user("dan", 4);
@@ -965,14 +960,7 @@ mod tests {
             version: 99,
             ..user("eve", 2)
         };
-        store
-            .conn
-            .execute(
-                "INSERT INTO users (id, model, sample_count, generation, updated_unix_ms, fit, state)
-                 VALUES (?1, NULL, 0, 0, 0, NULL, ?2)",
-                params!["eve", postcard::to_allocvec(&bad).unwrap()],
-            )
-            .unwrap();
+        insert_raw(&store, "eve", postcard::to_allocvec(&bad).unwrap());
         let e = store.load("eve").unwrap_err().to_string();
         assert!(e.contains("user eve") && e.contains("version 99"), "{e}");
     }

@@ -1,6 +1,8 @@
 //! Shared helpers of the process tests: unique prefixes, a small recording, subscribers.
 #![allow(dead_code)]
 
+pub mod control_server;
+
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
