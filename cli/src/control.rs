@@ -63,7 +63,7 @@ enum ControlCommand {
     /// Fix a served user's model, or give the choice back to the service (`auto`, also over
     /// a fixed model in the configuration). Kept with the user's calibration, in the store
     /// too: it outlasts a leave, a restart and a change of the configuration (another
-    /// `force`, or `gazecal users delete`, undoes it).
+    /// `force`, `clear-settings` or `gazecal users delete` undoes it).
     Force {
         /// The user's id.
         id: String,
@@ -85,6 +85,17 @@ enum ControlCommand {
         /// Refit after this many seconds (0: no time trigger).
         #[arg(long, value_name = "S")]
         every_seconds: f64,
+    },
+    /// Undo `force` and `refit-policy` for a served user (or, with `--all`, every user in the
+    /// service's memory now): their model choice and refit policy follow the configuration
+    /// again, in the store too. Their calibration is kept (`reset` erases it).
+    ClearSettings {
+        /// The user's id.
+        #[arg(required_unless_present = "all")]
+        id: Option<String>,
+        /// Every user in the service's memory now (users only in the store keep theirs).
+        #[arg(long, conflicts_with = "id")]
+        all: bool,
     },
 }
 
@@ -165,6 +176,19 @@ pub fn run(args: &ControlArgs) -> Result<()> {
                     ..ControlRequest::new(ControlOp::SetRefitPolicy)
                 },
                 &format!("refit policy of {who}: every {every_samples} samples / {every_seconds} s"),
+            )
+        }
+        ControlCommand::ClearSettings { id, .. } => {
+            let (target, who) = match id {
+                Some(id) => (user_id(id)?, format!("{id:?}")),
+                None => (Id::EMPTY, "every user".to_owned()),
+            };
+            session.write(
+                ControlRequest {
+                    user: target,
+                    ..ControlRequest::new(ControlOp::ClearSettings)
+                },
+                &format!("{who}: model choice and refit policy follow the configuration"),
             )
         }
     }

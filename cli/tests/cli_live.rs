@@ -422,9 +422,21 @@ fn control_reads_and_changes_a_running_service() {
         serde_json::json!([[1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0]])
     );
 
-    let (status, _, stderr) = control(&prefix, &["reset", "nobody"]);
-    assert!(!status.success());
-    assert!(stderr.contains("serves no user \"nobody\""), "{stderr}");
+    // The force is undone (its effect: `services/tests/settings_persist.rs`).
+    let (status, stdout, stderr) = control(&prefix, &["clear-settings", "p1"]);
+    assert!(status.success(), "{stderr}");
+    assert!(
+        stdout.starts_with("\"p1\": model choice and refit policy follow the configuration"),
+        "{stdout}"
+    );
+
+    for args in [["reset", "nobody"], ["clear-settings", "nobody"]] {
+        let (status, _, stderr) = control(&prefix, &args);
+        assert!(!status.success());
+        assert!(stderr.contains("serves no user \"nobody\""), "{args:?}: {stderr}");
+    }
+    let (status, _, stderr) = control(&prefix, &["clear-settings"]);
+    assert_eq!(status.code(), Some(2), "an id or --all is required: {stderr}");
     let (status, _, stderr) = control(&prefix, &["force", "p2", "bogus"]);
     assert_eq!(status.code(), Some(2), "a usage error: {stderr}");
     assert!(stderr.contains("lin_head_gaze_reg, or auto"), "{stderr}");

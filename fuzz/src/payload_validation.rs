@@ -318,7 +318,9 @@ fn control_request(r: &ControlRequest) {
         ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::DeleteUser => {
             assert!(id_ok(&r.user))
         }
-        ControlOp::SetRefitPolicy => assert!(r.user == Id::EMPTY || id_ok(&r.user)),
+        ControlOp::SetRefitPolicy | ControlOp::ClearSettings => {
+            assert!(r.user == Id::EMPTY || id_ok(&r.user))
+        }
     }
     assert!(time_ok(r.refit_every_seconds));
 }

@@ -256,13 +256,19 @@ codes! {
         /// The service's input counters: samples received, and refused per [`RejectReason`]
         /// (`ControlResponse::received` and `rejects`); `user` empty.
         Stats = 7,
+        /// Drop what `ForceModel` and `SetRefitPolicy` set for `user`, or for every user when
+        /// `user` is empty: their model choice and refit policy follow the service's
+        /// configuration again, in memory and in the calibration store. Their calibration
+        /// samples and model are kept.
+        ClearSettings = 8,
     }
 }
 
 impl ControlOp {
     /// True when doing the request twice has the effect of doing it once, so a client may send
     /// it again when no answer came (the first may have been dropped, see
-    /// `gazecal_clients::control::ControlClient::ask`): the reads, and the ops that set a value.
+    /// `gazecal_clients::control::ControlClient::ask`): the reads, and the ops that set or clear
+    /// a value.
     /// `ResetUser` and `DeleteUser` are not: done again, they would erase what the user's frames
     /// taught the service in between.
     pub const fn is_idempotent(self) -> bool {
@@ -271,7 +277,8 @@ impl ControlOp {
             | ControlOp::GetUser
             | ControlOp::Stats
             | ControlOp::ForceModel
-            | ControlOp::SetRefitPolicy => true,
+            | ControlOp::SetRefitPolicy
+            | ControlOp::ClearSettings => true,
             ControlOp::ResetUser | ControlOp::DeleteUser => false,
         }
     }
@@ -879,7 +886,7 @@ payload! {
         /// [`ModelCode`] for `ForceModel` (0: back to automatic choice); else 0.
         pub model: u32,
         /// The user; required for `GetUser`, `ResetUser`, `ForceModel`, `DeleteUser`; empty =
-        /// every user for `SetRefitPolicy`; empty for `ListUsers`.
+        /// every user for `SetRefitPolicy` and `ClearSettings`; empty for `ListUsers`, `Stats`.
         pub user: Id,
         /// `ListUsers`: index of the first user of the page.
         pub offset: u32,
@@ -916,7 +923,7 @@ impl ControlRequest {
             ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::DeleteUser => {
                 required_id(user, &self.user)?
             }
-            ControlOp::SetRefitPolicy => {
+            ControlOp::SetRefitPolicy | ControlOp::ClearSettings => {
                 if !self.user.is_empty() {
                     required_id(user, &self.user)?;
                 } else {

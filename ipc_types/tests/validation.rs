@@ -607,8 +607,24 @@ fn control_request() {
     ControlRequest::new(ControlOp::Stats).validate().unwrap();
     assert_eq!(ControlOp::Stats.code(), 7);
     refused(ControlRequest { op: 0, ..get }, "op");
-    refused(ControlRequest { op: 8, ..get }, "op");
-    refused(ControlRequest { op: 8, ..get }, "op");
+    // Clear settings: one user, or every user.
+    assert_eq!(ControlOp::ClearSettings.code(), 8);
+    ControlRequest {
+        op: ControlOp::ClearSettings.code(),
+        ..get
+    }
+    .validate()
+    .unwrap();
+    ControlRequest::new(ControlOp::ClearSettings).validate().unwrap();
+    refused(
+        ControlRequest {
+            model: 1,
+            op: ControlOp::ClearSettings.code(),
+            ..get
+        },
+        "model",
+    );
+    refused(ControlRequest { op: 9, ..get }, "op");
     refused(
         ControlRequest {
             user: id("p1"),

@@ -580,6 +580,12 @@ impl Calibration {
                     cal.calibrator.set_refit_policy(refit_policy(refit));
                     cal.settings.refit = Some(refit);
                 }
+                ControlOp::ClearSettings => {
+                    // The engine's setters do nothing for an unchanged value.
+                    cal.calibrator.set_model(self.config.online.model);
+                    cal.calibrator.set_refit_policy(self.config.online.refit);
+                    cal.settings = NO_SETTINGS;
+                }
                 _ => {}
             }
         }

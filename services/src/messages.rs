@@ -44,7 +44,8 @@ pub enum Inbound {
         user: Id,
     },
     /// A control request that changes calibration state (reset, force
-    /// model, refit policy); already answered by the IPC thread.
+    /// model, refit policy, clear settings, delete); already answered by
+    /// the IPC thread.
     Control(ControlRequest),
 }
 

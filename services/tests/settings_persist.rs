@@ -158,3 +158,51 @@ fn a_reset_keeps_the_settings_and_a_delete_drops_them() {
         "the delete came after the force"
     );
 }
+
+/// `ClearSettings` drops a forced model: stored in one session, cleared in
+/// the next, it no longer decides p1's fits there, nothing is stored for
+/// it, and p1's calibration is kept; cleared as soon as it was set, the
+/// session is the one without any request.
+#[test]
+fn clearing_the_settings_follows_the_configuration_and_keeps_the_calibration() {
+    let automatic = second_session_model(None);
+    let forced = if automatic == ModelCode::LinGaze.code() {
+        ModelCode::LinHeadGazeReg
+    } else {
+        ModelCode::LinGaze
+    };
+    let p1 = Id::new("p1").unwrap();
+    let clear = ControlRequest {
+        user: p1,
+        ..ControlRequest::new(ControlOp::ClearSettings)
+    };
+
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
+    let second = simulate(dir.path(), "second.jsonl", Scenario::Meeting4, 22, 30.0);
+    let (model, _) = session(dir.path(), &first, p1, &[forcing(p1, forced)]);
+    assert_eq!(model, forced.code(), "forced in the first session");
+    assert!(stored_settings(dir.path(), "p1").is_some());
+    let (model, fits) = session(dir.path(), &second, p1, &[clear]);
+    assert!(fits > 0, "p1 was refitted in the second session");
+    assert_ne!(model, forced.code(), "the automatic choice decides again");
+    assert_ne!(model, ModelCode::None.code());
+    assert_eq!(
+        stored_settings(dir.path(), "p1"),
+        None,
+        "nothing left in the store"
+    );
+    let kept = Store::open_read_only(&dir.path().join("store.sqlite"))
+        .unwrap()
+        .load("p1")
+        .unwrap()
+        .expect("p1 is still stored");
+    assert!(!kept.samples.is_empty(), "the calibration was kept");
+
+    let plain_dir = tempfile::tempdir().unwrap();
+    let plain = session(plain_dir.path(), &first, p1, &[]);
+    let cleared_dir = tempfile::tempdir().unwrap();
+    let cleared = session(cleared_dir.path(), &first, p1, &[forcing(p1, forced), clear]);
+    assert_eq!(cleared, plain, "forced, then cleared: as if never forced");
+    assert_eq!(stored_settings(cleared_dir.path(), "p1"), None);
+}

@@ -506,7 +506,10 @@ impl<'a> HotState<'a> {
                 r.set_message("forgotten from memory and the calibration store");
                 r
             }
-            ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::SetRefitPolicy => {
+            ControlOp::ResetUser
+            | ControlOp::ForceModel
+            | ControlOp::SetRefitPolicy
+            | ControlOp::ClearSettings => {
                 let known = request.user.as_str().map_or(true, str::is_empty)
                     || self.registry.get(request.user.as_bytes()).is_some();
                 if !known {
