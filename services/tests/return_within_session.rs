@@ -150,3 +150,79 @@ fn a_returning_user_is_resumed_from_memory_without_a_store() {
     assert_eq!((stats.parked, stats.resumed), (0, 0), "{stats:?}");
     assert_resumed(&last, &first);
 }
+
+/// The IPC thread's side: a user who expires and comes back has their
+/// first frame corrected with the parameters they left with, before the
+/// calibration thread has resumed them; a user deleted while away comes
+/// back uncalibrated.
+#[test]
+fn the_first_frame_of_a_returning_user_is_corrected_with_their_kept_parameters() {
+    use gazecal_ipc_types::{monotonic_ns, ControlResponse, Status, CORRECTED_FLAG_CALIBRATED};
+    use gazecal_service::hot::{HotState, KnownParams};
+    let config = gazecal_service::ServiceConfig {
+        idle_timeout_s: 1.0,
+        ..Default::default()
+    };
+    let (mut to_calib, mut from_hot) = rtrb::RingBuffer::new(1024);
+    let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
+    state.set_watched(true);
+    let p1 = Id::new("p1").unwrap();
+    let frame = |t: f64, sequence: u64| common::still_frame(p1, t, sequence);
+    let raw = frame(0.0, 0).gaze;
+
+    let first = state.frame(frame(0.0, 0), monotonic_ns(), 0.0).expect("served");
+    assert_eq!(first.model, ModelCode::None.code(), "uncalibrated on arrival");
+    let slot = match from_hot.pop() {
+        Ok(Inbound::Joined { slot, user }) if user == p1 => slot,
+        other => panic!("p1 joined first: {other:?}"),
+    };
+    // The calibration thread's fit: a constant offset.
+    let mut params = ModelParams::identity(p1);
+    params.set_rows([[1.0, 0.0, 0.0, 0.0, 0.1], [0.0, 1.0, 0.0, 0.0, -0.02]]);
+    params.model = ModelCode::Cst.code();
+    params.sample_count = 50;
+    params.generation = 3;
+    params.t_fit = 0.5;
+    state.install(Outbound::Params { slot, params });
+    let fitted = state.frame(frame(0.5, 1), monotonic_ns(), 0.5).expect("served");
+    assert_eq!(fitted.model, ModelCode::Cst.code());
+
+    let returned = |state: &mut HotState<'_>, t: f64, now: f64| {
+        // Idle past the timeout: expired, everyone gone.
+        state.expire_idle(now);
+        assert_eq!(state.answer(&ControlRequest::new(ControlOp::ListUsers)).total, 0);
+        state
+            .frame(frame(t, 0), monotonic_ns(), now + 0.1)
+            .expect("served again")
+    };
+    let back = returned(&mut state, 2.0, 10.0);
+    assert_eq!(
+        back.model,
+        ModelCode::Cst.code(),
+        "the model they left with, at once"
+    );
+    assert_eq!((back.sample_count, back.params_generation), (50, 3));
+    assert_ne!(back.flags & CORRECTED_FLAG_CALIBRATED, 0);
+    assert!((back.corrected[0] - (raw[0] + 0.1)).abs() < 1e-12, "{back:?}");
+    assert!((back.corrected[1] - (raw[1] - 0.02)).abs() < 1e-12, "{back:?}");
+
+    let delete = ControlRequest {
+        user: p1,
+        ..ControlRequest::new(ControlOp::DeleteUser)
+    };
+    state.expire_idle(20.0);
+    let answer: ControlResponse = state.answer(&delete);
+    assert_eq!(answer.status(), Ok(Status::Ok));
+    let after_delete = returned(&mut state, 3.0, 30.0);
+    assert_eq!(
+        after_delete.model,
+        ModelCode::None.code(),
+        "deleted while away: {after_delete:?}"
+    );
+    for axis in 0..2 {
+        assert!(
+            (after_delete.corrected[axis] - raw[axis]).abs() < 1e-12,
+            "{after_delete:?}"
+        );
+    }
+}
