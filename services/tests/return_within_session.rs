@@ -219,10 +219,7 @@ fn the_first_frame_of_a_returning_user_is_corrected_with_their_kept_parameters()
         ModelCode::None.code(),
         "deleted while away: {after_delete:?}"
     );
-    for axis in 0..2 {
-        assert!(
-            (after_delete.corrected[axis] - raw[axis]).abs() < 1e-12,
-            "{after_delete:?}"
-        );
+    for (corrected, raw) in after_delete.corrected.iter().zip(raw) {
+        assert!((corrected - raw).abs() < 1e-12, "{after_delete:?}");
     }
 }
