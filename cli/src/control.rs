@@ -36,13 +36,15 @@ enum ControlCommand {
         #[arg(long)]
         json: bool,
     },
-    /// One served user: model, calibration-set size, generation and the parameters of
-    /// `ĝ' = A g + B h + c` (rows `a1 a2 b1 b2 c`, yaw then pitch).
+    /// One served user: model, calibration-set size, generation, the parameters of
+    /// `ĝ' = A g + B h + c` (rows `a1 a2 b1 b2 c`, yaw then pitch), and their frames admitted
+    /// and refused (per reason) since they joined.
     Get {
         /// The user's id.
         id: String,
         /// One JSON document on stdout: `{"id", "model", "sample_count", "generation",
-        /// "t_fit", "rows"}`.
+        /// "t_fit", "rows", "frames_admitted", "refused": {reason: count}}` (frames since the
+        /// user joined, every reason, zeros included).
         #[arg(long)]
         json: bool,
     },
@@ -194,6 +196,14 @@ pub fn run(args: &ControlArgs) -> Result<()> {
     }
 }
 
+/// Every reason's count of a `Stats` or `GetUser` answer, zeros included: `{reason: count}`.
+fn refused_json(r: &ControlResponse) -> serde_json::Map<String, serde_json::Value> {
+    RejectReason::ALL
+        .iter()
+        .map(|reason| (reason.name().to_owned(), r.rejected(*reason).into()))
+        .collect()
+}
+
 fn user_id(id: &str) -> Result<Id> {
     Id::new(id).with_context(|| format!("user id {id:?}"))
 }
@@ -305,6 +315,8 @@ impl Session {
                 "generation": p.generation,
                 "t_fit": p.t_fit,
                 "rows": p.rows(),
+                "frames_admitted": response.received,
+                "refused": refused_json(&response),
             });
             println!("{}", serde_json::to_string_pretty(&doc)?);
             return Ok(());
@@ -313,6 +325,11 @@ impl Session {
         println!("  model        {}", model_name(model).unwrap_or("(uncalibrated)"));
         println!("  samples      {samples}");
         println!("  generation   {}", p.generation);
+        println!(
+            "  frames       {} admitted since joining, {}",
+            response.received,
+            crate::watch::refusals(&response)
+        );
         if p.t_fit > 0.0 {
             println!("  fitted at    t = {:.3} s (session time)", p.t_fit);
         } else {
@@ -329,15 +346,11 @@ impl Session {
     fn stats(&mut self, json: bool) -> Result<()> {
         let r = self.ask(ControlRequest::new(ControlOp::Stats))?;
         if json {
-            let refused: serde_json::Map<String, serde_json::Value> = RejectReason::ALL
-                .iter()
-                .map(|reason| (reason.name().to_owned(), r.rejected(*reason).into()))
-                .collect();
             let doc = serde_json::json!({
                 "prefix": self.prefix,
                 "users": r.total,
                 "received": r.received,
-                "refused": refused,
+                "refused": refused_json(&r),
             });
             println!("{}", serde_json::to_string_pretty(&doc)?);
             return Ok(());

@@ -126,12 +126,13 @@ enum Command {
     /// The control API of a running service: served users, counters, resets, models.
     ///
     /// `list [--json]`: the users served now (id, model, calibration-set
-    /// size); `get ID [--json]`: one user's model and parameters; `stats
-    /// [--json]`: samples received and refused per reason; `reset ID`,
-    /// `force ID MODEL|auto`, `refit-policy [--user ID] --every-samples N
-    /// --every-seconds S`, `clear-settings ID|--all` (model choice and refit
-    /// policy back to the configuration's): change what the service does
-    /// from the next frame on. `gazecal users` works on the calibration store instead.
+    /// size); `get ID [--json]`: one user's model, parameters and frames
+    /// admitted and refused since joining; `stats [--json]`: samples
+    /// received and refused per reason; `reset ID`, `force ID MODEL|auto`,
+    /// `refit-policy [--user ID] --every-samples N --every-seconds S`,
+    /// `clear-settings ID|--all` (model choice and refit policy back to the
+    /// configuration's): change what the service does from the next frame
+    /// on. `gazecal users` works on the calibration store instead.
     Control(control::ControlArgs),
     /// Labelling statistics of the priors (paper Fig. 7–8): precision of the
     /// weak labels against the annotation and the share of frames kept,

@@ -67,6 +67,12 @@ pub fn input_line(stats: Option<&ControlResponse>) -> String {
     let Some(s) = stats else {
         return "input: no counters from the service yet".to_owned();
     };
+    format!("input: {} samples received, {}", s.received, refusals(s))
+}
+
+/// `none refused`, or `N refused: reason count, …` (the reasons with a count) of a `Stats` or
+/// `GetUser` answer.
+pub fn refusals(s: &ControlResponse) -> String {
     let refused: Vec<String> = RejectReason::ALL
         .iter()
         .filter(|r| s.rejected(**r) > 0)
@@ -74,13 +80,9 @@ pub fn input_line(stats: Option<&ControlResponse>) -> String {
         .collect();
     let total: u64 = RejectReason::ALL.iter().map(|r| s.rejected(*r)).sum();
     if refused.is_empty() {
-        format!("input: {} samples received, none refused", s.received)
+        "none refused".to_owned()
     } else {
-        format!(
-            "input: {} samples received, {total} refused: {}",
-            s.received,
-            refused.join(", ")
-        )
+        format!("{total} refused: {}", refused.join(", "))
     }
 }
 

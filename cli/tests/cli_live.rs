@@ -379,6 +379,19 @@ fn control_reads_and_changes_a_running_service() {
     });
     assert!(p1["sample_count"].as_u64().unwrap() > 0, "{p1}");
     assert!(p1["generation"].as_u64().unwrap() >= 1, "{p1}");
+    // Every frame of p1 was sent (no --skip-late-ms) and admitted.
+    let p1_frames = RecordingReader::open(&recording)
+        .unwrap()
+        .filter(|r| matches!(r, Ok(Record::Gaze { user, .. }) if user == "p1"))
+        .count();
+    let p1 = settled("p1's frames are all counted", &|p| {
+        p["frames_admitted"] == p1_frames as u64
+    });
+    let refused = p1["refused"].as_object().unwrap();
+    assert!(
+        refused.contains_key("duplicate") && refused.values().all(|n| n == 0),
+        "{p1}"
+    );
     let t_fit = p1["t_fit"].as_f64().unwrap();
     assert!(t_fit > 0.0 && t_fit <= 60.0, "fitted within the session: {p1}");
     let rows = p1["rows"].as_array().unwrap();

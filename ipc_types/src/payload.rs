@@ -976,11 +976,14 @@ payload! {
         pub sample_counts: [u32; 16],
         /// `GetUser`: the user's current parameters (else zero).
         pub params: ModelParams,
-        /// `Stats`: inbound samples received on every input stream since the service started
-        /// (else zero).
+        /// `Stats`: inbound samples received on every input stream since the service started.
+        /// `GetUser`: the user's gaze frames admitted since they joined (a diagnosis of one
+        /// person's estimator). Else zero.
         pub received: u64,
         /// `Stats`: inbound samples refused since the start, by [`RejectReason`]: entry `i`
-        /// counts code `i`; a reader ignores entries of codes it does not know (else zero).
+        /// counts code `i`; a reader ignores entries of codes it does not know. `GetUser`: the
+        /// user's gaze frames refused since they joined, the same way (not those refused before
+        /// they had a slot, over capacity for one). Else zero.
         pub rejects: [u64; 16],
     }
 }

@@ -20,17 +20,36 @@ use gazecal_engine::vfoa::VfoaThreshold;
 use gazecal_ipc_types::{
     monotonic_ns, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id,
     ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetUpdate, VfoaKind,
-    Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
+    Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, REJECT_SLOTS,
 };
 
 /// What the IPC thread keeps per slot: the parameters in use, the
-/// generation of the user holding the slot, and the guard's state of that
-/// user (last frame, rate limiter).
+/// generation of the user holding the slot, the guard's state of that
+/// user (last frame, rate limiter), and what the user sent since joining
+/// (answered by `GetUser`).
 #[derive(Debug, Clone, Copy)]
 struct SlotState {
     generation: u32,
     params: Option<ModelParams>,
     gate: UserGate,
+    /// Frames of the user admitted since they joined.
+    frames: u64,
+    /// Frames of the user refused since they joined, per [`RejectReason`]
+    /// (those refused before the user had a slot are not theirs).
+    refused: [u64; REJECT_SLOTS],
+}
+
+impl SlotState {
+    /// The state of a slot given to a user at `generation`.
+    fn joined(generation: u32, params: Option<ModelParams>) -> SlotState {
+        SlotState {
+            generation,
+            params,
+            gate: UserGate::default(),
+            frames: 0,
+            refused: [0; REJECT_SLOTS],
+        }
+    }
 }
 
 /// A message of the calibration thread, once installed: what to publish.
@@ -128,11 +147,7 @@ impl<'a> HotState<'a> {
         known: KnownParams,
         to_calib: &'a mut rtrb::Producer<Inbound>,
     ) -> Self {
-        let slot = SlotState {
-            generation: 0,
-            params: None,
-            gate: UserGate::default(),
-        };
+        let slot = SlotState::joined(0, None);
         HotState {
             config,
             threshold: VfoaThreshold::new(config.vfoa_threshold_deg.to_radians()),
@@ -292,6 +307,7 @@ impl<'a> HotState<'a> {
             self.stats
                 .rejects
                 .invalid(&e, Stream::Gaze, Some(&frame.user), receive_ns);
+            self.refused_for_user(&frame.user, e.reason());
             return None;
         }
         let config = self.config;
@@ -302,12 +318,14 @@ impl<'a> HotState<'a> {
             self.stats
                 .rejects
                 .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
+            self.refused_for_user(&frame.user, r.reason);
             return None;
         }
         let slot = match self.registry.lookup(frame.user.as_bytes(), now) {
             Lookup::Known(slot) => {
-                let gate = &self.slots[slot.index as usize].gate;
-                if let Err(r) = gate.check(frame.t, frame.sequence, input) {
+                let state = &mut self.slots[slot.index as usize];
+                if let Err(r) = state.gate.check(frame.t, frame.sequence, input) {
+                    state.refused[r.reason.index()] += 1;
                     self.stats
                         .rejects
                         .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
@@ -316,11 +334,8 @@ impl<'a> HotState<'a> {
                 slot
             }
             Lookup::Joined(slot) => {
-                self.slots[slot.index as usize] = SlotState {
-                    generation: slot.generation,
-                    params: self.known.get(frame.user.as_bytes()).copied(),
-                    gate: UserGate::default(),
-                };
+                self.slots[slot.index as usize] =
+                    SlotState::joined(slot.generation, self.known.get(frame.user.as_bytes()).copied());
                 tracing::info!(user = %frame.user, slot = slot.index, "user joined");
                 self.forward(
                     Inbound::Joined {
@@ -345,6 +360,7 @@ impl<'a> HotState<'a> {
         };
         let state = &mut self.slots[slot.index as usize];
         state.gate.admit(frame.t, frame.sequence, input);
+        state.frames += 1;
         let params = state.params;
         self.clock.advance(StreamCode::Gaze, frame.t, receive_ns);
         let serve = config.serving == Serving::Immediate;
@@ -380,6 +396,14 @@ impl<'a> HotState<'a> {
             receive_ns,
         );
         out
+    }
+
+    /// Counts a frame refused for `reason` against its user, if they are
+    /// served (the refusal path only: one hash lookup).
+    fn refused_for_user(&mut self, user: &Id, reason: RejectReason) {
+        if let Some(slot) = self.registry.get(user.as_bytes()) {
+            self.slots[slot.index as usize].refused[reason.index()] += 1;
+        }
     }
 
     /// A message of the calibration thread: new parameters are installed
@@ -493,6 +517,9 @@ impl<'a> HotState<'a> {
                         .unwrap_or(ModelCode::None);
                     r.push_user(request.user, model, p.map_or(0, |p| p.sample_count));
                     r.params = p.unwrap_or(ModelParams::identity(request.user));
+                    let state = &slots[slot.index as usize];
+                    r.received = state.frames;
+                    r.rejects = state.refused;
                     r
                 }
             },
