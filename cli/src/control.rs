@@ -1,6 +1,6 @@
 //! `gazecal control`: the control API of a running service (`<prefix>/v1/control`) from the
 //! shell — who is served and with what model, the input counters, and the writes: reset a
-//! user, force a model, set the refit policy. Where `gazecal users` works on the calibration
+//! user, force a model, set the refit policy, clear those settings. Where `gazecal users` works on the calibration
 //! store (running service or not), this works on the service's memory and needs it running.
 
 use anyhow::{bail, Context, Result};
@@ -74,10 +74,11 @@ enum ControlCommand {
         model: ModelCode,
     },
     /// When to refit: after a number of new samples and/or seconds; both 0 refits on every
-    /// new sample.
+    /// new sample. `clear-settings` gives the user the configuration's policy back.
     RefitPolicy {
-        /// Only this served user (default: every user in the service's memory now; users new
-        /// to the service start with the configured policy, and users in the store keep theirs).
+        /// Only this served user (default: every user served or in the service's memory now;
+        /// users new to the service start with the configured policy, and users parked in the
+        /// store keep theirs).
         /// Kept with the user's calibration, in the store too, over the configuration's.
         #[arg(long, value_name = "ID")]
         user: Option<String>,
@@ -88,8 +89,8 @@ enum ControlCommand {
         #[arg(long, value_name = "S")]
         every_seconds: f64,
     },
-    /// Undo `force` and `refit-policy` for a served user (or, with `--all`, every user in the
-    /// service's memory now): their model choice and refit policy follow the configuration
+    /// Undo `force` and `refit-policy` for a served user (or, with `--all`, every user served
+    /// or in the service's memory now): their model choice and refit policy follow the configuration
     /// again, in the store too. Their calibration is kept (`reset` erases it).
     ClearSettings {
         /// The user's id.
@@ -183,7 +184,7 @@ pub fn run(args: &ControlArgs) -> Result<()> {
         ControlCommand::ClearSettings { id, .. } => {
             let (target, who) = match id {
                 Some(id) => (user_id(id)?, format!("{id:?}")),
-                None => (Id::EMPTY, "every user".to_owned()),
+                None => (Id::EMPTY, "every user in the service's memory".to_owned()),
             };
             session.write(
                 ControlRequest {

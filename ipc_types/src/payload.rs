@@ -242,13 +242,16 @@ codes! {
     pub enum ControlOp {
         /// One page of users (from `offset`): ids, model codes, sample counts.
         ListUsers = 1,
-        /// One user: model code, sample count and current parameters.
+        /// One user: model code, sample count and current parameters, and their gaze frames
+        /// admitted and refused per reason since they joined (`received`, `rejects`).
         GetUser = 2,
         /// Forget a user's samples and parameters.
         ResetUser = 3,
         /// Fix a user's model to `model` (1–5), or back to automatic choice (`model` = 0).
         ForceModel = 4,
-        /// Set the refit policy of `user`, or of every user when `user` is empty.
+        /// Set the refit policy of `user`, or, when `user` is empty, of every user the service
+        /// serves or holds in memory (users parked in the calibration store keep theirs; users
+        /// who join later start with the configuration's).
         SetRefitPolicy = 5,
         /// Forget `user` entirely: memory and the calibration store. A user
         /// still served continues uncalibrated and learns afresh.
@@ -256,9 +259,10 @@ codes! {
         /// The service's input counters: samples received, and refused per [`RejectReason`]
         /// (`ControlResponse::received` and `rejects`); `user` empty.
         Stats = 7,
-        /// Drop what `ForceModel` and `SetRefitPolicy` set for `user`, or for every user when
-        /// `user` is empty: their model choice and refit policy follow the service's
-        /// configuration again, in memory and in the calibration store. Their calibration
+        /// Drop what `ForceModel` and `SetRefitPolicy` set for `user` or, when `user` is empty,
+        /// for every user the service serves or holds in memory (users parked in the
+        /// calibration store keep theirs): their model choice and refit policy follow the
+        /// service's configuration again, in memory and in the store. Their calibration
         /// samples and model are kept.
         ClearSettings = 8,
     }

@@ -536,8 +536,21 @@ impl Calibration {
         }
         let targets: Vec<usize> = match named {
             // Every user in memory (parked ones keep their own settings,
-            // stored with them).
-            None => (0..self.users.len()).collect(),
+            // stored with them). A served user none of whose frames has
+            // passed alignment yet (possibly still in the store) gets a copy
+            // of the request, done after their own waiting requests.
+            None => {
+                let waiting: Vec<Id> = self
+                    .slots
+                    .keys()
+                    .filter(|name| self.adapter.user(name).is_none())
+                    .filter_map(|name| Id::new(name).ok())
+                    .collect();
+                for user in waiting {
+                    self.defer(&ControlRequest { user, ..*request });
+                }
+                (0..self.users.len()).collect()
+            }
             Some(name) => {
                 self.revive(name);
                 let Some(index) = self.adapter.user(name) else {
@@ -567,24 +580,21 @@ impl Calibration {
                 ControlOp::ForceModel => {
                     let kind = ModelCode::from_code(request.model).and_then(model_kind);
                     let choice = kind.map_or(StoredModelChoice::Auto, StoredModelChoice::Fixed);
-                    cal.calibrator.set_model(model_choice(choice));
                     cal.settings.model = Some(choice);
+                    apply_settings(cal, self.config.online);
                 }
                 ControlOp::SetRefitPolicy => {
-                    let refit = StoredRefit {
+                    cal.settings.refit = Some(StoredRefit {
                         every_samples: (request.refit_every_samples > 0)
                             .then_some(request.refit_every_samples),
                         every_seconds: (request.refit_every_seconds > 0.0)
                             .then_some(request.refit_every_seconds),
-                    };
-                    cal.calibrator.set_refit_policy(refit_policy(refit));
-                    cal.settings.refit = Some(refit);
+                    });
+                    apply_settings(cal, self.config.online);
                 }
                 ControlOp::ClearSettings => {
-                    // The engine's setters do nothing for an unchanged value.
-                    cal.calibrator.set_model(self.config.online.model);
-                    cal.calibrator.set_refit_policy(self.config.online.refit);
                     cal.settings = NO_SETTINGS;
+                    apply_settings(cal, self.config.online);
                 }
                 _ => {}
             }
@@ -695,6 +705,15 @@ fn with_settings(mut config: OnlineConfig, settings: &StoredSettings) -> OnlineC
         config.refit = refit_policy(refit);
     }
     config
+}
+
+/// Makes `cal`'s calibrator follow its settings over `config` (the
+/// engine's setters do nothing for an unchanged value, so a request sent
+/// twice is done once).
+fn apply_settings(cal: &mut UserCalibration, config: OnlineConfig) {
+    let effective = with_settings(config, &cal.settings);
+    cal.calibrator.set_model(effective.model);
+    cal.calibrator.set_refit_policy(effective.refit);
 }
 
 /// The engine's model choice for a stored one.

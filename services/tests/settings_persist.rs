@@ -159,50 +159,95 @@ fn a_reset_keeps_the_settings_and_a_delete_drops_them() {
     );
 }
 
-/// `ClearSettings` drops a forced model: stored in one session, cleared in
-/// the next, it no longer decides p1's fits there, nothing is stored for
-/// it, and p1's calibration is kept; cleared as soon as it was set, the
-/// session is the one without any request.
-#[test]
-fn clearing_the_settings_follows_the_configuration_and_keeps_the_calibration() {
+/// The stored state of `user` in the store in `dir`.
+fn stored_user(dir: &Path, user: &str) -> gazecal_service::store::StoredUser {
+    Store::open_read_only(&dir.join("store.sqlite"))
+        .unwrap()
+        .load(user)
+        .unwrap()
+        .expect("the user is stored")
+}
+
+/// A model other than the one the automatic choice gives p1 in the
+/// sessions below, so that only a force explains it.
+fn not_automatic() -> ModelCode {
     let automatic = second_session_model(None);
-    let forced = if automatic == ModelCode::LinGaze.code() {
+    if automatic == ModelCode::LinGaze.code() {
         ModelCode::LinHeadGazeReg
     } else {
         ModelCode::LinGaze
-    };
+    }
+}
+
+/// `ClearSettings` drops a forced model: stored in one session, cleared in
+/// the next, it no longer decides p1's fits there and nothing is stored
+/// for it, while p1's calibration is kept — the clear does to it exactly
+/// what giving the choice back (`ForceModel` auto) does under this
+/// configuration (automatic choice); cleared as soon as it was set, the
+/// session is the one without any request.
+#[test]
+fn clearing_the_settings_follows_the_configuration_and_keeps_the_calibration() {
+    let forced = not_automatic();
     let p1 = Id::new("p1").unwrap();
     let clear = ControlRequest {
         user: p1,
         ..ControlRequest::new(ControlOp::ClearSettings)
     };
-
-    let dir = tempfile::tempdir().unwrap();
-    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
-    let second = simulate(dir.path(), "second.jsonl", Scenario::Meeting4, 22, 30.0);
-    let (model, _) = session(dir.path(), &first, p1, &[forcing(p1, forced)]);
-    assert_eq!(model, forced.code(), "forced in the first session");
-    assert!(stored_settings(dir.path(), "p1").is_some());
-    let (model, fits) = session(dir.path(), &second, p1, &[clear]);
+    let (cleared_dir, auto_dir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let mut outcomes = Vec::new();
+    for (dir, second_request) in [(&cleared_dir, clear), (&auto_dir, forcing(p1, ModelCode::None))] {
+        let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
+        let second = simulate(dir.path(), "second.jsonl", Scenario::Meeting4, 22, 30.0);
+        let (model, _) = session(dir.path(), &first, p1, &[forcing(p1, forced)]);
+        assert_eq!(model, forced.code(), "forced in the first session");
+        assert!(stored_settings(dir.path(), "p1").is_some());
+        outcomes.push(session(dir.path(), &second, p1, &[second_request]));
+    }
+    let (model, fits) = outcomes[0];
     assert!(fits > 0, "p1 was refitted in the second session");
     assert_ne!(model, forced.code(), "the automatic choice decides again");
     assert_ne!(model, ModelCode::None.code());
+    assert_eq!(outcomes[0], outcomes[1], "as the choice given back");
     assert_eq!(
-        stored_settings(dir.path(), "p1"),
+        stored_settings(cleared_dir.path(), "p1"),
         None,
         "nothing left in the store"
     );
-    let kept = Store::open_read_only(&dir.path().join("store.sqlite"))
-        .unwrap()
-        .load("p1")
-        .unwrap()
-        .expect("p1 is still stored");
-    assert!(!kept.samples.is_empty(), "the calibration was kept");
+    let (cleared, auto) = (
+        stored_user(cleared_dir.path(), "p1"),
+        stored_user(auto_dir.path(), "p1"),
+    );
+    assert_eq!(auto.settings.and_then(|s| s.model), Some(StoredModelChoice::Auto));
+    assert_eq!(
+        (cleared.generation, &cleared.samples, &cleared.labels),
+        (auto.generation, &auto.samples, &auto.labels),
+        "the same calibration, kept"
+    );
 
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
     let plain_dir = tempfile::tempdir().unwrap();
     let plain = session(plain_dir.path(), &first, p1, &[]);
     let cleared_dir = tempfile::tempdir().unwrap();
     let cleared = session(cleared_dir.path(), &first, p1, &[forcing(p1, forced), clear]);
     assert_eq!(cleared, plain, "forced, then cleared: as if never forced");
     assert_eq!(stored_settings(cleared_dir.path(), "p1"), None);
+}
+
+/// A clear for every user (empty user) reaches a served user none of whose
+/// frames has passed alignment yet, after the requests already waiting for
+/// them: a force deferred for p1's first frame, then a clear of everyone,
+/// leaves p1 following the configuration.
+#[test]
+fn clearing_every_user_reaches_users_whose_first_frames_wait_in_alignment() {
+    let forced = not_automatic();
+    let p1 = Id::new("p1").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
+    let plain_dir = tempfile::tempdir().unwrap();
+    let plain = session(plain_dir.path(), &first, p1, &[]);
+    let everyone = ControlRequest::new(ControlOp::ClearSettings);
+    let cleared = session(dir.path(), &first, p1, &[forcing(p1, forced), everyone]);
+    assert_eq!(cleared, plain, "the force was cleared after it was done");
+    assert_eq!(stored_settings(dir.path(), "p1"), None);
 }

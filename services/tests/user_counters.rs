@@ -56,11 +56,14 @@ fn get_user_counts_each_users_frames_since_they_joined() {
             assert!(send(&mut state, common::still_frame(p2, t, k + 1), t));
         }
     }
-    // p1 sends frame 5 again, and a frame with a NaN gaze.
+    // p1 sends frame 5 again, a frame with a NaN gaze (refused by
+    // validation) and one far ahead of the session (by the session clock,
+    // both before the user's slot is looked up).
     assert!(!send(&mut state, common::still_frame(p1, 4.0 / 30.0, 5), 0.2));
     let mut bad = common::still_frame(p1, 5.0 / 30.0, 6);
     bad.gaze[0] = f64::NAN;
     assert!(!send(&mut state, bad, 0.2));
+    assert!(!send(&mut state, common::still_frame(p1, 1e5, 7), 0.2));
     // p3 finds every slot taken.
     assert!(!send(&mut state, common::still_frame(p3, 0.2, 1), 0.2));
 
@@ -68,7 +71,11 @@ fn get_user_counts_each_users_frames_since_they_joined() {
     assert_eq!(one.received, 5, "p1's admitted frames");
     assert_eq!(
         refused(&one),
-        [(RejectReason::NonFinite, 1), (RejectReason::Duplicate, 1)],
+        [
+            (RejectReason::NonFinite, 1),
+            (RejectReason::TooFarFuture, 1),
+            (RejectReason::Duplicate, 1)
+        ],
         "p1's refusals"
     );
     let two = get(&mut state, p2);
@@ -81,7 +88,7 @@ fn get_user_counts_each_users_frames_since_they_joined() {
     );
     assert_eq!(
         RejectReason::ALL.iter().map(|&r| stats.rejected(r)).sum::<u64>(),
-        3,
+        4,
         "every refusal counted once in the service's totals"
     );
 

@@ -25,18 +25,14 @@ use gazecal_ipc_types::{
 
 /// What the IPC thread keeps per slot: the parameters in use, the
 /// generation of the user holding the slot, the guard's state of that
-/// user (last frame, rate limiter), and what the user sent since joining
-/// (answered by `GetUser`).
+/// user (last frame, rate limiter), and how many of the user's frames were
+/// admitted since they joined (answered by `GetUser`).
 #[derive(Debug, Clone, Copy)]
 struct SlotState {
     generation: u32,
     params: Option<ModelParams>,
     gate: UserGate,
-    /// Frames of the user admitted since they joined.
     frames: u64,
-    /// Frames of the user refused since they joined, per [`RejectReason`]
-    /// (those refused before the user had a slot are not theirs).
-    refused: [u64; REJECT_SLOTS],
 }
 
 impl SlotState {
@@ -47,9 +43,20 @@ impl SlotState {
             params,
             gate: UserGate::default(),
             frames: 0,
-            refused: [0; REJECT_SLOTS],
         }
     }
+}
+
+/// Whether the user of a refused frame has a slot, as far as the caller
+/// knows ([`HotState::refuse_frame`]).
+#[derive(Debug, Clone, Copy)]
+enum Served {
+    /// In this slot.
+    In(u32),
+    /// Not looked up yet.
+    Unknown,
+    /// Not served (refused a slot).
+    Not,
 }
 
 /// A message of the calibration thread, once installed: what to publish.
@@ -70,6 +77,9 @@ pub struct HotState<'a> {
     threshold: VfoaThreshold,
     registry: Registry,
     slots: Vec<SlotState>,
+    /// Per slot, the frames of its user refused since they joined, per
+    /// [`RejectReason`] (apart from `slots`: touched on refusals only).
+    refused: Vec<[u64; REJECT_SLOTS]>,
     known: KnownParams,
     scene: HotScene,
     /// Target updates left out of a full scene.
@@ -153,6 +163,7 @@ impl<'a> HotState<'a> {
             threshold: VfoaThreshold::new(config.vfoa_threshold_deg.to_radians()),
             registry: Registry::new(config.capacity, config.idle_timeout_s),
             slots: vec![slot; config.capacity],
+            refused: vec![[0; REJECT_SLOTS]; config.capacity],
             known,
             scene: HotScene::with_capacity(config.max_targets),
             scene_full: WarnEvery::new(config.input.log_interval_s),
@@ -304,10 +315,7 @@ impl<'a> HotState<'a> {
         self.stats.received += 1;
         self.stats.frames += 1;
         if let Err(e) = frame.validate() {
-            self.stats
-                .rejects
-                .invalid(&e, Stream::Gaze, Some(&frame.user), receive_ns);
-            self.refused_for_user(&frame.user, e.reason());
+            self.refuse_frame(&frame.user, Served::Unknown, e.reason(), &e, receive_ns);
             return None;
         }
         let config = self.config;
@@ -315,20 +323,14 @@ impl<'a> HotState<'a> {
         let guarded = check_source_clock(frame.source_timestamp_ns, receive_ns, input)
             .and_then(|()| self.clock.check(StreamCode::Gaze, frame.t, receive_ns, input));
         if let Err(r) = guarded {
-            self.stats
-                .rejects
-                .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
-            self.refused_for_user(&frame.user, r.reason);
+            self.refuse_frame(&frame.user, Served::Unknown, r.reason, &r, receive_ns);
             return None;
         }
         let slot = match self.registry.lookup(frame.user.as_bytes(), now) {
             Lookup::Known(slot) => {
-                let state = &mut self.slots[slot.index as usize];
-                if let Err(r) = state.gate.check(frame.t, frame.sequence, input) {
-                    state.refused[r.reason.index()] += 1;
-                    self.stats
-                        .rejects
-                        .refuse(r.reason, Stream::Gaze, Some(&frame.user), &r, receive_ns);
+                let gate = &self.slots[slot.index as usize].gate;
+                if let Err(r) = gate.check(frame.t, frame.sequence, input) {
+                    self.refuse_frame(&frame.user, Served::In(slot.index), r.reason, &r, receive_ns);
                     return None;
                 }
                 slot
@@ -336,6 +338,7 @@ impl<'a> HotState<'a> {
             Lookup::Joined(slot) => {
                 self.slots[slot.index as usize] =
                     SlotState::joined(slot.generation, self.known.get(frame.user.as_bytes()).copied());
+                self.refused[slot.index as usize] = [0; REJECT_SLOTS];
                 tracing::info!(user = %frame.user, slot = slot.index, "user joined");
                 self.forward(
                     Inbound::Joined {
@@ -348,13 +351,8 @@ impl<'a> HotState<'a> {
             }
             Lookup::Refused => {
                 let detail = "every slot is taken";
-                self.stats.rejects.refuse(
-                    RejectReason::OverCapacity,
-                    Stream::Gaze,
-                    Some(&frame.user),
-                    &detail,
-                    receive_ns,
-                );
+                let reason = RejectReason::OverCapacity;
+                self.refuse_frame(&frame.user, Served::Not, reason, &detail, receive_ns);
                 return None;
             }
         };
@@ -398,12 +396,29 @@ impl<'a> HotState<'a> {
         out
     }
 
-    /// Counts a frame refused for `reason` against its user, if they are
-    /// served (the refusal path only: one hash lookup).
-    fn refused_for_user(&mut self, user: &Id, reason: RejectReason) {
-        if let Some(slot) = self.registry.get(user.as_bytes()) {
-            self.slots[slot.index as usize].refused[reason.index()] += 1;
+    /// Counts a frame of `user` refused for `reason` (`detail`: field,
+    /// value, bound) in the service's totals, and against the user if they
+    /// are served, and warns (rate-limited).
+    fn refuse_frame(
+        &mut self,
+        user: &Id,
+        served: Served,
+        reason: RejectReason,
+        detail: &dyn std::fmt::Display,
+        receive_ns: u64,
+    ) {
+        let slot = match served {
+            Served::In(index) => Some(index),
+            // The refusal path only: one hash lookup.
+            Served::Unknown => self.registry.get(user.as_bytes()).map(|s| s.index),
+            Served::Not => None,
+        };
+        if let Some(counts) = slot.and_then(|index| self.refused.get_mut(index as usize)) {
+            counts[reason.index()] += 1;
         }
+        self.stats
+            .rejects
+            .refuse(reason, Stream::Gaze, Some(user), detail, receive_ns);
     }
 
     /// A message of the calibration thread: new parameters are installed
@@ -517,9 +532,8 @@ impl<'a> HotState<'a> {
                         .unwrap_or(ModelCode::None);
                     r.push_user(request.user, model, p.map_or(0, |p| p.sample_count));
                     r.params = p.unwrap_or(ModelParams::identity(request.user));
-                    let state = &slots[slot.index as usize];
-                    r.received = state.frames;
-                    r.rejects = state.refused;
+                    r.received = slots[slot.index as usize].frames;
+                    r.rejects = self.refused[slot.index as usize];
                     r
                 }
             },
