@@ -154,14 +154,11 @@ struct PublishArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     live::set_log_filter(&cli.log);
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .or_else(|_| tracing_subscriber::EnvFilter::try_new(&cli.log))
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    gazecal_ipc_types::log::init(
+        tracing_subscriber::EnvFilter::try_from_default_env()
+            .or_else(|_| tracing_subscriber::EnvFilter::try_new(&cli.log))
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+    );
     let outcome = match cli.command {
         Command::Demo(args) => demo::run(&args),
         Command::Serve(args) => serve::run(&args),

@@ -490,13 +490,11 @@ fn is_late(pacer: &Pacer, t: f64, skip_late_ms: Option<u64>) -> bool {
 }
 
 /// Logs to stderr through `tracing`, filtered by `RUST_LOG` (default `info`); iceoryx2's own
-/// log messages arrive through the same subscriber.
+/// log messages arrive through the same subscriber (`gazecal_ipc_types::log`). A second
+/// initialisation (e.g. from a test) keeps the first subscriber.
 pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    // A second initialisation (e.g. from a test) keeps the first subscriber.
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+    gazecal_ipc_types::log::init(
+        tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+    );
 }

@@ -140,6 +140,8 @@ mod names;
 mod payload;
 
 pub mod clock;
+#[cfg(feature = "log")]
+pub mod log;
 pub use clock::monotonic_ns;
 pub use error::{Field, PayloadError};
 pub use id::{Id, IdError, ID_LEN};
