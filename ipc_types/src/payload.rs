@@ -1016,13 +1016,41 @@ impl ControlResponse {
 
     /// Sets the message, cut at a character boundary to at most 128 bytes.
     pub fn set_message(&mut self, text: &str) {
-        let mut end = text.len().min(MESSAGE_LEN);
-        while !text.is_char_boundary(end) {
-            end -= 1;
+        self.write_message(format_args!("{text}"));
+    }
+
+    /// Sets the message to formatted text, cut at a character boundary to at most 128 bytes,
+    /// without allocating (the service answers on its hot thread).
+    pub fn write_message(&mut self, text: core::fmt::Arguments<'_>) {
+        /// Appends whole characters while they fit.
+        struct Buffer<'a> {
+            bytes: &'a mut [u8; MESSAGE_LEN],
+            len: usize,
+        }
+        impl core::fmt::Write for Buffer<'_> {
+            fn write_str(&mut self, text: &str) -> core::fmt::Result {
+                let room = MESSAGE_LEN - self.len;
+                let mut end = text.len().min(room);
+                while !text.is_char_boundary(end) {
+                    end -= 1;
+                }
+                self.bytes[self.len..self.len + end].copy_from_slice(&text.as_bytes()[..end]);
+                self.len += end;
+                // Full: formatting stops (the rest would not fit).
+                if end < text.len() {
+                    return Err(core::fmt::Error);
+                }
+                Ok(())
+            }
         }
         self.message = [0; MESSAGE_LEN];
-        self.message[..end].copy_from_slice(&text.as_bytes()[..end]);
-        self.message_len = end as u32;
+        let mut buffer = Buffer {
+            bytes: &mut self.message,
+            len: 0,
+        };
+        // An error only means the text was cut.
+        let _ = core::fmt::Write::write_fmt(&mut buffer, text);
+        self.message_len = buffer.len as u32;
     }
 
     /// The message text.

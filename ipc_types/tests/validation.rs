@@ -701,6 +701,15 @@ fn control_response() {
     r.set_message(&format!("x{}", "é".repeat(100)));
     assert_eq!(r.message_len, 127);
     r.validate().unwrap();
+    // Formatted in pieces: what follows a piece that was cut is left out
+    // (no "b" after the "é" that did not fit), and a shorter text clears
+    // the rest.
+    let filler = "a".repeat(127);
+    r.write_message(format_args!("{filler}{}{}", "é", "b"));
+    assert_eq!(r.message(), Ok(filler.as_str()));
+    r.write_message(format_args!("user {:?}: {}", "p1", 3));
+    assert_eq!(r.message(), Ok("user \"p1\": 3"));
+    assert!(r.message.iter().skip(r.message_len as usize).all(|&b| b == 0));
 
     refused(ControlResponse { status: 5, ..r }, "status");
     refused(ControlResponse { op: 0, ..r }, "op");

@@ -14,7 +14,7 @@ use crate::calib::{corrected_frame, to_angles};
 use crate::config::{ServiceConfig, Serving};
 use crate::guard::{check_source_clock, SessionClock, Stream, UserGate, WarnEvery};
 use crate::messages::{Inbound, Outbound};
-use crate::registry::{Lookup, Registry};
+use crate::registry::{Lookup, Registry, SlotRef, UserKey};
 use crate::scene::HotScene;
 use gazecal_engine::vfoa::VfoaThreshold;
 use gazecal_ipc_types::{
@@ -80,6 +80,8 @@ pub struct HotState<'a> {
     /// Per slot, the frames of its user refused since they joined, per
     /// [`RejectReason`] (apart from `slots`: touched on refusals only).
     refused: Vec<[u64; REJECT_SLOTS]>,
+    /// Room for the served users, sorted to answer `ListUsers`.
+    listing: Vec<(UserKey, SlotRef)>,
     known: KnownParams,
     scene: HotScene,
     /// Target updates left out of a full scene.
@@ -164,6 +166,7 @@ impl<'a> HotState<'a> {
             registry: Registry::new(config.capacity, config.idle_timeout_s),
             slots: vec![slot; config.capacity],
             refused: vec![[0; REJECT_SLOTS]; config.capacity],
+            listing: Vec::with_capacity(config.capacity),
             known,
             scene: HotScene::with_capacity(config.max_targets),
             scene_full: WarnEvery::new(config.input.log_interval_s),
@@ -485,7 +488,7 @@ impl<'a> HotState<'a> {
                 .rejects
                 .invalid(&e, Stream::Control, None, monotonic_ns());
             let mut r = ControlResponse::reply(request, Status::InvalidRequest);
-            r.set_message(&e.to_string());
+            r.write_message(format_args!("{e}"));
             return r;
         }
         let Ok(op) = request.op() else {
@@ -496,8 +499,11 @@ impl<'a> HotState<'a> {
         match op {
             ControlOp::ListUsers => {
                 let mut r = ControlResponse::reply(request, Status::Ok);
-                let mut users: Vec<_> = self.registry.users().collect();
-                users.sort_by_key(|(key, _)| **key);
+                // Sorted into room made at start: nothing allocated.
+                let users = &mut self.listing;
+                users.clear();
+                users.extend(self.registry.users().map(|(key, slot)| (*key, slot)));
+                users.sort_unstable_by_key(|(key, _)| *key);
                 r.total = users.len() as u32;
                 let start = request.offset as usize;
                 let mut next = start;
@@ -506,7 +512,7 @@ impl<'a> HotState<'a> {
                     let model = p
                         .and_then(|p| ModelCode::from_code(p.model))
                         .unwrap_or(ModelCode::None);
-                    if !r.push_user(Id::from_bytes(**key), model, p.map_or(0, |p| p.sample_count)) {
+                    if !r.push_user(Id::from_bytes(*key), model, p.map_or(0, |p| p.sample_count)) {
                         break;
                     }
                     next += 1;
