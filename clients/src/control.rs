@@ -19,12 +19,24 @@ type Pending = PendingResponse<ipc::Service, ControlRequest, (), ControlResponse
 /// of frames, within milliseconds), short against the seconds a caller waits.
 pub const RESEND_AFTER: Duration = Duration::from_millis(200);
 
+/// A request id no other client of the deployment is likely to use: random (the standard
+/// library's per-process hash keys, drawn from the OS), never 0.
+fn random_id() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+    hasher.write_u32(std::process::id());
+    hasher.finish().max(1)
+}
+
 /// A control client of one deployment (see the module doc). At most one request is in flight.
 pub struct ControlClient {
     // Ports must not outlive the node: declared first, dropped first.
     pending: Option<Pending>,
     client: Client<ipc::Service, ControlRequest, (), ControlResponse, ()>,
-    next_id: u64,
+    /// The `request_id` of the last request sent (random at start, so that
+    /// clients of one deployment do not share ids: the service recognises a
+    /// resent copy of a reset or delete by its id).
+    last_id: u64,
     _node: IpcNode,
 }
 
@@ -32,7 +44,7 @@ impl core::fmt::Debug for ControlClient {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("ControlClient")
             .field("pending", &self.pending.is_some())
-            .field("next_id", &self.next_id)
+            .field("last_id", &self.last_id)
             .finish()
     }
 }
@@ -60,7 +72,7 @@ impl ControlClient {
         Ok(ControlClient {
             pending: None,
             client,
-            next_id: 1,
+            last_id: random_id(),
             _node: node,
         })
     }
@@ -82,9 +94,16 @@ impl ControlClient {
     }
 
     /// Sends `request` (with a fresh `request_id`), replacing any request still unanswered.
-    pub fn send(&mut self, mut request: ControlRequest) -> Result<()> {
-        request.request_id = self.next_id;
-        self.next_id += 1;
+    pub fn send(&mut self, request: ControlRequest) -> Result<()> {
+        // Never 0: the service remembers no answer to id 0.
+        self.last_id = self.last_id.wrapping_add(1).max(1);
+        self.send_again(request)
+    }
+
+    /// Sends `request` with the `request_id` of the last request sent (a copy of it),
+    /// replacing any request still unanswered.
+    fn send_again(&mut self, mut request: ControlRequest) -> Result<()> {
+        request.request_id = self.last_id;
         self.pending = None;
         let pending = self
             .client
@@ -107,11 +126,11 @@ impl ControlClient {
         drop(sample);
         self.pending = None;
         response.validate().context("invalid control response")?;
-        if response.request_id + 1 != self.next_id {
+        if response.request_id != self.last_id {
             bail!(
                 "control response {} answers another request than {}",
                 response.request_id,
-                self.next_id - 1
+                self.last_id
             );
         }
         Ok(Some(response))
@@ -122,21 +141,19 @@ impl ControlClient {
         self.pending.is_some()
     }
 
-    /// Sends `request` and waits up to `timeout` for its answer, sending it again every
-    /// [`RESEND_AFTER`] of silence when that is safe:
-    /// - when the last copy reached no server (a service still starting, or restarting, has
-    ///   its control service before its server port): nobody has seen the request;
-    /// - when the op [is idempotent](ControlOp::is_idempotent): iceoryx2 0.10's server skips,
-    ///   without an answer, a request from a client whose response connection it has not
-    ///   made yet, and doing such an op twice is doing it once.
-    ///
-    /// A `ResetUser` or `DeleteUser` that reached the service is sent once: a timeout then
-    /// says that the service got it but did not answer, and it may have been done.
+    /// Sends `request` and waits up to `timeout` for its answer, sending a copy (the same
+    /// `request_id`) every [`RESEND_AFTER`] of silence: a copy may reach no server (a
+    /// service still starting, or restarting, has its control service before its server
+    /// port), and iceoryx2 0.10's server skips, without an answer, a request from a client
+    /// whose response connection it has not made yet. Sending again is safe: an op that
+    /// [is idempotent](ControlOp::is_idempotent) done twice is done once, and the service
+    /// answers a copy of a `ResetUser` or `DeleteUser` it has done with its first answer,
+    /// without doing it again. A request of an unknown op is sent again only while no server
+    /// has it.
     pub fn ask(&mut self, request: ControlRequest, timeout: Duration) -> Result<ControlResponse> {
         // An unknown op is sent as it is (the service answers it with an error), and again
         // only while no server has it.
         let op = request.op().ok();
-        let idempotent = op.is_some_and(ControlOp::is_idempotent);
         let started = Instant::now();
         self.send(request)?;
         let mut sent_at = started;
@@ -152,19 +169,18 @@ impl ControlClient {
                         "the service received the control request {} but did not answer \
                          within {timeout:?}{}",
                         op.map_or_else(|| format!("op {}", request.op), |op| format!("{op:?}")),
-                        if idempotent {
-                            ""
-                        } else {
-                            " (not sent again: it may have been done)"
+                        match op {
+                            Some(op) if !op.is_idempotent() => " (it may have been done, once)",
+                            _ => "",
                         }
                     );
                 }
                 bail!("no control server answered within {timeout:?} (is the service running?)");
             }
-            // Once a copy reached a server, only an idempotent op may be sent again.
-            let safe = !reached || idempotent;
+            // Once a copy reached a server, an unknown op is not sent again.
+            let safe = !reached || op.is_some();
             if safe && sent_at.elapsed() >= RESEND_AFTER {
-                self.send(request)?;
+                self.send_again(request)?;
                 sent_at = Instant::now();
                 reached |= self.reached_a_server();
             }

@@ -269,12 +269,13 @@ codes! {
 }
 
 impl ControlOp {
-    /// True when doing the request twice has the effect of doing it once, so a client may send
-    /// it again when no answer came (the first may have been dropped, see
-    /// `gazecal_clients::control::ControlClient::ask`): the reads, and the ops that set or clear
-    /// a value.
-    /// `ResetUser` and `DeleteUser` are not: done again, they would erase what the user's frames
-    /// taught the service in between.
+    /// True when doing the request twice has the effect of doing it once: the reads, and the
+    /// ops that set or clear a value. `ResetUser` and `DeleteUser` are not: done again, they
+    /// would erase what the user's frames taught the service in between, so the service
+    /// remembers the last 64 it did by `request_id` and answers a copy (same non-zero
+    /// `request_id`, op and user) with its first answer instead of doing it again. Either way
+    /// a client may send a copy when no answer came (the first may have been dropped, see
+    /// `gazecal_clients::control::ControlClient::ask`).
     pub const fn is_idempotent(self) -> bool {
         match self {
             ControlOp::ListUsers

@@ -7,17 +7,18 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use gazecal_clients::transport;
-use gazecal_ipc_types::{qos, ControlOp, ControlRequest, ControlResponse, ServiceNames, Status};
+use gazecal_ipc_types::{qos, ControlRequest, ControlResponse, ServiceNames, Status};
 use iceoryx2::prelude::*;
 
 /// A control server on `prefix` that answers the `n`-th request it receives (from 1) with
-/// `respond(n)`, or drops it unanswered for `None`, until `stop`; returns the ops it received.
+/// `respond(n)`, or drops it unanswered for `None`, until `stop`; returns the requests it
+/// received.
 /// Returns once the server exists (iceoryx2 ports stay on the thread that made them).
 pub fn stand_in(
     prefix: &str,
     stop: Arc<AtomicBool>,
     mut respond: impl FnMut(usize) -> Option<Status> + Send + 'static,
-) -> JoinHandle<Vec<ControlOp>> {
+) -> JoinHandle<Vec<ControlRequest>> {
     let names = ServiceNames::new(prefix).unwrap();
     let (ready, is_ready) = std::sync::mpsc::channel();
     let server = std::thread::spawn(move || {
@@ -36,7 +37,7 @@ pub fn stand_in(
         while !stop.load(Ordering::Relaxed) {
             while let Some(active) = server.receive().unwrap() {
                 let request = *active;
-                seen.push(request.op().unwrap());
+                seen.push(request);
                 if let Some(status) = respond(seen.len()) {
                     active
                         .send_copy(ControlResponse::reply(&request, status))

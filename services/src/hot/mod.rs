@@ -24,6 +24,7 @@
 //! what is done with each sample is [`HotState`]'s (`state.rs`), which has
 //! no port and can be driven in-process (the `hot_tick` bench).
 
+mod answered;
 mod state;
 
 pub use state::{ContextSample, HotState, Installed};

@@ -9,6 +9,7 @@
 //! slots, the parameter table and the scene are sized there), takes a
 //! lock or waits.
 
+use super::answered::Answered;
 use super::{HotStats, KnownParams};
 use crate::calib::{corrected_frame, to_angles};
 use crate::config::{ServiceConfig, Serving};
@@ -82,6 +83,9 @@ pub struct HotState<'a> {
     refused: Vec<[u64; REJECT_SLOTS]>,
     /// Room for the served users, sorted to answer `ListUsers`.
     listing: Vec<(UserKey, SlotRef)>,
+    /// The last resets and deletes done, so that a resent copy is not done
+    /// again.
+    answered: Answered,
     known: KnownParams,
     scene: HotScene,
     /// Target updates left out of a full scene.
@@ -167,6 +171,7 @@ impl<'a> HotState<'a> {
             slots: vec![slot; config.capacity],
             refused: vec![[0; REJECT_SLOTS]; config.capacity],
             listing: Vec::with_capacity(config.capacity),
+            answered: Answered::new(),
             known,
             scene: HotScene::with_capacity(config.max_targets),
             scene_full: WarnEvery::new(config.input.log_interval_s),
@@ -494,6 +499,13 @@ impl<'a> HotState<'a> {
         let Ok(op) = request.op() else {
             return ControlResponse::reply(request, Status::InvalidRequest);
         };
+        // A resent copy of a reset or delete already done: answered again,
+        // not done again.
+        if !op.is_idempotent() {
+            if let Some(answer) = self.answered.get(request) {
+                return answer;
+            }
+        }
         let slots = &self.slots;
         let params_of = |index: u32| slots.get(index as usize).and_then(|s| s.params);
         match op {
@@ -551,6 +563,7 @@ impl<'a> HotState<'a> {
                 self.known.remove(request.user.as_bytes());
                 let mut r = ControlResponse::reply(request, Status::Ok);
                 r.set_message("forgotten from memory and the calibration store");
+                self.answered.remember(request, &r);
                 r
             }
             ControlOp::ResetUser
@@ -567,6 +580,9 @@ impl<'a> HotState<'a> {
                 }
                 let mut r = ControlResponse::reply(request, Status::Ok);
                 r.set_message("applied from the next frame on");
+                if !op.is_idempotent() {
+                    self.answered.remember(request, &r);
+                }
                 r
             }
         }
