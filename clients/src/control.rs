@@ -14,8 +14,8 @@ use crate::transport::{self, IpcNode};
 
 type Pending = PendingResponse<ipc::Service, ControlRequest, (), ControlResponse, ()>;
 
-/// How long [`ControlClient::ask`] waits for an answer before it sends a request again (when
-/// that is safe): long enough for a busy service to answer (the service answers between rounds
+/// How long [`ControlClient::ask`] waits for an answer before it sends a copy of the request
+/// (the same `request_id`): long enough for a busy service to answer (the service answers between rounds
 /// of frames, within milliseconds), short against the seconds a caller waits.
 pub const RESEND_AFTER: Duration = Duration::from_millis(200);
 

@@ -272,8 +272,9 @@ impl ControlOp {
     /// True when doing the request twice has the effect of doing it once: the reads, and the
     /// ops that set or clear a value. `ResetUser` and `DeleteUser` are not: done again, they
     /// would erase what the user's frames taught the service in between, so the service
-    /// remembers the last 64 it did by `request_id` and answers a copy (same non-zero
-    /// `request_id`, op and user) with its first answer instead of doing it again. Either way
+    /// remembers the last 64 it did (in memory, not across a restart) by `request_id` and
+    /// answers a copy (same non-zero `request_id`, op and user) with its first answer instead
+    /// of doing it again; a copy of a request answered other than `Ok` is done afresh. Either way
     /// a client may send a copy when no answer came (the first may have been dropped, see
     /// `gazecal_clients::control::ControlClient::ask`).
     pub const fn is_idempotent(self) -> bool {
@@ -1023,13 +1024,18 @@ impl ControlResponse {
     /// Sets the message to formatted text, cut at a character boundary to at most 128 bytes,
     /// without allocating (the service answers on its hot thread).
     pub fn write_message(&mut self, text: core::fmt::Arguments<'_>) {
-        /// Appends whole characters while they fit.
+        /// Appends whole characters while they fit; nothing after the first cut.
         struct Buffer<'a> {
             bytes: &'a mut [u8; MESSAGE_LEN],
             len: usize,
+            cut: bool,
         }
         impl core::fmt::Write for Buffer<'_> {
             fn write_str(&mut self, text: &str) -> core::fmt::Result {
+                // A `Display` that goes on after an error must not append.
+                if self.cut {
+                    return Err(core::fmt::Error);
+                }
                 let room = MESSAGE_LEN - self.len;
                 let mut end = text.len().min(room);
                 while !text.is_char_boundary(end) {
@@ -1039,6 +1045,7 @@ impl ControlResponse {
                 self.len += end;
                 // Full: formatting stops (the rest would not fit).
                 if end < text.len() {
+                    self.cut = true;
                     return Err(core::fmt::Error);
                 }
                 Ok(())
@@ -1048,6 +1055,7 @@ impl ControlResponse {
         let mut buffer = Buffer {
             bytes: &mut self.message,
             len: 0,
+            cut: false,
         };
         // An error only means the text was cut.
         let _ = core::fmt::Write::write_fmt(&mut buffer, text);

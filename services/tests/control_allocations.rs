@@ -1,8 +1,8 @@
 //! The IPC thread answers control requests between frames, on the hot
 //! thread: answering one allocates nothing — listing users page by page
-//! (sorted), describing one, the counters, the writes it forwards, and the
-//! refusals (an invalid request, an unknown user, a full calibration
-//! queue), messages included.
+//! (sorted), describing one, the counters, the writes it forwards, a copy
+//! of a reset it answers from memory, and the refusals (an invalid request,
+//! an unknown user, a full calibration queue), messages included.
 
 mod common;
 
@@ -92,12 +92,23 @@ fn answering_control_requests_allocates_nothing() {
             user: Id::new("zz").unwrap(),
             ..ControlRequest::new(ControlOp::GetUser)
         },
-        named(ControlOp::ResetUser),
+        // A reset, and a copy of it (same id): answered from memory.
+        ControlRequest {
+            request_id: 11,
+            ..named(ControlOp::ResetUser)
+        },
+        ControlRequest {
+            request_id: 11,
+            ..named(ControlOp::ResetUser)
+        },
         forced,
         named(ControlOp::ClearSettings),
         // The queue is full from here on: Busy, with its message.
         named(ControlOp::SetRefitPolicy),
-        named(ControlOp::DeleteUser),
+        ControlRequest {
+            request_id: 12,
+            ..named(ControlOp::DeleteUser)
+        },
     ];
     let mut answers = Vec::with_capacity(requests.len());
     let n = allocations(|| {
@@ -137,6 +148,7 @@ fn answering_control_requests_allocates_nothing() {
             Ok,
             Ok,
             Ok,
+            Ok,
             Busy,
             Busy
         ]
@@ -146,5 +158,6 @@ fn answering_control_requests_allocates_nothing() {
         "{:?}",
         answers[5].message()
     );
-    assert!(answers[10].message().unwrap().contains("retry"));
+    assert_eq!(answers[8], answers[7], "the copy gets the first answer");
+    assert!(answers[11].message().unwrap().contains("retry"));
 }

@@ -5,17 +5,37 @@
 //! (`gazecal_clients::control::ControlClient::ask`); the IPC thread then
 //! answers it as the first time instead of doing it again.
 
-use gazecal_ipc_types::{ControlRequest, ControlResponse};
+use gazecal_ipc_types::{ControlRequest, Id};
 
-/// Answers remembered: far more than a client's resends of one request
+/// Requests remembered: far more than a client's copies of one request
 /// (one every 200 ms) while other clients ask between them.
 pub const REMEMBERED: usize = 64;
 
-/// A ring of the last [`REMEMBERED`] answers done, with their requests;
-/// sized at start, nothing allocated after.
+/// What identifies a request and its copies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Key {
+    request_id: u64,
+    op: u32,
+    user: Id,
+}
+
+impl Key {
+    fn of(request: &ControlRequest) -> Key {
+        Key {
+            request_id: request.request_id,
+            op: request.op,
+            user: request.user,
+        }
+    }
+}
+
+/// A ring of the last [`REMEMBERED`] requests done (answered Ok: the answer
+/// of a done reset or delete is always the same, so it is made again, not
+/// stored); sized at start, nothing allocated after. In memory only: a copy
+/// that reaches a restarted service is done again.
 pub struct Answered {
-    entries: Vec<(ControlRequest, ControlResponse)>,
-    /// Where the next answer goes once the ring is full.
+    done: Vec<Key>,
+    /// Where the next request goes once the ring is full.
     next: usize,
 }
 
@@ -23,33 +43,27 @@ impl Answered {
     /// Nothing remembered yet.
     pub fn new() -> Self {
         Answered {
-            entries: Vec::with_capacity(REMEMBERED),
+            done: Vec::with_capacity(REMEMBERED),
             next: 0,
         }
     }
 
-    /// The answer given to an earlier copy of `request`: the same non-zero
+    /// Whether an earlier copy of `request` was done: the same non-zero
     /// `request_id`, op and user (a request id 0 is never matched: the
     /// client chose none).
-    pub fn get(&self, request: &ControlRequest) -> Option<ControlResponse> {
-        if request.request_id == 0 {
-            return None;
-        }
-        self.entries
-            .iter()
-            .find(|(r, _)| r.request_id == request.request_id && r.op == request.op && r.user == request.user)
-            .map(|(_, answer)| *answer)
+    pub fn was_done(&self, request: &ControlRequest) -> bool {
+        request.request_id != 0 && self.done.contains(&Key::of(request))
     }
 
-    /// Remembers `answer`, given to `request` (which was done).
-    pub fn remember(&mut self, request: &ControlRequest, answer: &ControlResponse) {
+    /// Remembers that `request` was done.
+    pub fn remember(&mut self, request: &ControlRequest) {
         if request.request_id == 0 {
             return;
         }
-        if self.entries.len() < REMEMBERED {
-            self.entries.push((*request, *answer));
+        if self.done.len() < REMEMBERED {
+            self.done.push(Key::of(request));
         } else {
-            self.entries[self.next] = (*request, *answer);
+            self.done[self.next] = Key::of(request);
             self.next = (self.next + 1) % REMEMBERED;
         }
     }
@@ -64,7 +78,7 @@ impl Default for Answered {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gazecal_ipc_types::{ControlOp, Id, Status};
+    use gazecal_ipc_types::ControlOp;
 
     fn reset(id: u64, user: &str) -> ControlRequest {
         ControlRequest {
@@ -75,30 +89,31 @@ mod tests {
     }
 
     #[test]
-    fn a_copy_is_found_until_it_is_pushed_out() {
+    fn a_copy_is_found_until_it_is_pushed_out_oldest_first() {
         let mut answered = Answered::new();
         let first = reset(7, "p1");
-        let answer = ControlResponse::reply(&first, Status::Ok);
-        answered.remember(&first, &answer);
-        assert_eq!(answered.get(&first), Some(answer));
+        answered.remember(&first);
+        assert!(answered.was_done(&first));
         // Another id, user or op is another request.
-        assert_eq!(answered.get(&reset(8, "p1")), None);
-        assert_eq!(answered.get(&reset(7, "p2")), None);
+        assert!(!answered.was_done(&reset(8, "p1")));
+        assert!(!answered.was_done(&reset(7, "p2")));
         let delete = ControlRequest {
             op: ControlOp::DeleteUser.code(),
             ..first
         };
-        assert_eq!(answered.get(&delete), None);
+        assert!(!answered.was_done(&delete));
         // Id 0 is never remembered.
-        answered.remember(&reset(0, "p1"), &answer);
-        assert_eq!(answered.get(&reset(0, "p1")), None);
-        // REMEMBERED later answers push the first out, one by one.
-        for k in 0..REMEMBERED as u64 {
-            assert!(answered.get(&first).is_some(), "still there after {k}");
-            let later = reset(100 + k, "p3");
-            answered.remember(&later, &ControlResponse::reply(&later, Status::Ok));
+        answered.remember(&reset(0, "p1"));
+        assert!(!answered.was_done(&reset(0, "p1")));
+        // Later requests push the earliest out, one by one: after 2 ×
+        // REMEMBERED more, exactly the last REMEMBERED are there.
+        let n = REMEMBERED as u64;
+        for k in 0..2 * n {
+            assert_eq!(answered.was_done(&first), k < n, "after {k} more");
+            answered.remember(&reset(100 + k, "p3"));
         }
-        assert_eq!(answered.get(&first), None);
-        assert!(answered.get(&reset(100 + REMEMBERED as u64 - 1, "p3")).is_some());
+        for k in 0..2 * n {
+            assert_eq!(answered.was_done(&reset(100 + k, "p3")), k >= n, "request {k}");
+        }
     }
 }

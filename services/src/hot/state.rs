@@ -170,7 +170,7 @@ impl<'a> HotState<'a> {
             registry: Registry::new(config.capacity, config.idle_timeout_s),
             slots: vec![slot; config.capacity],
             refused: vec![[0; REJECT_SLOTS]; config.capacity],
-            listing: Vec::with_capacity(config.capacity),
+            listing: Vec::with_capacity(config.capacity.max(1)),
             answered: Answered::new(),
             known,
             scene: HotScene::with_capacity(config.max_targets),
@@ -501,10 +501,8 @@ impl<'a> HotState<'a> {
         };
         // A resent copy of a reset or delete already done: answered again,
         // not done again.
-        if !op.is_idempotent() {
-            if let Some(answer) = self.answered.get(request) {
-                return answer;
-            }
+        if !op.is_idempotent() && self.answered.was_done(request) {
+            return applied(request, op);
         }
         let slots = &self.slots;
         let params_of = |index: u32| slots.get(index as usize).and_then(|s| s.params);
@@ -561,10 +559,8 @@ impl<'a> HotState<'a> {
                     return behind(request);
                 }
                 self.known.remove(request.user.as_bytes());
-                let mut r = ControlResponse::reply(request, Status::Ok);
-                r.set_message("forgotten from memory and the calibration store");
-                self.answered.remember(request, &r);
-                r
+                self.answered.remember(request);
+                applied(request, op)
             }
             ControlOp::ResetUser
             | ControlOp::ForceModel
@@ -578,15 +574,24 @@ impl<'a> HotState<'a> {
                 if !self.forward_control(request) {
                     return behind(request);
                 }
-                let mut r = ControlResponse::reply(request, Status::Ok);
-                r.set_message("applied from the next frame on");
                 if !op.is_idempotent() {
-                    self.answered.remember(request, &r);
+                    self.answered.remember(request);
                 }
-                r
+                applied(request, op)
             }
         }
     }
+}
+
+/// The answer to a request that changes calibration state, done (queued
+/// for the calibration thread) — also to a copy of one done earlier.
+fn applied(request: &ControlRequest, op: ControlOp) -> ControlResponse {
+    let mut r = ControlResponse::reply(request, Status::Ok);
+    r.set_message(match op {
+        ControlOp::DeleteUser => "forgotten from memory and the calibration store",
+        _ => "applied from the next frame on",
+    });
+    r
 }
 
 /// The answer to a request that changes calibration state when the
