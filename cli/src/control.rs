@@ -167,10 +167,7 @@ pub fn run(args: &ControlArgs) -> Result<()> {
             every_samples,
             every_seconds,
         } => {
-            let (target, who) = match user {
-                Some(id) => (user_id(id)?, format!("{id:?}")),
-                None => (Id::EMPTY, "every user".to_owned()),
-            };
+            let (target, who) = user_or_every(user.as_deref(), "every user")?;
             session.write(
                 ControlRequest {
                     user: target,
@@ -182,10 +179,7 @@ pub fn run(args: &ControlArgs) -> Result<()> {
             )
         }
         ControlCommand::ClearSettings { id, .. } => {
-            let (target, who) = match id {
-                Some(id) => (user_id(id)?, format!("{id:?}")),
-                None => (Id::EMPTY, "every user in the service's memory".to_owned()),
-            };
+            let (target, who) = user_or_every(id.as_deref(), "every user in the service's memory")?;
             session.write(
                 ControlRequest {
                     user: target,
@@ -203,6 +197,15 @@ fn refused_json(r: &ControlResponse) -> serde_json::Map<String, serde_json::Valu
         .iter()
         .map(|reason| (reason.name().to_owned(), r.rejected(*reason).into()))
         .collect()
+}
+
+/// The request's user and how the answer names them: `id`, or every user (the empty id),
+/// named `every`.
+fn user_or_every(id: Option<&str>, every: &str) -> Result<(Id, String)> {
+    match id {
+        Some(id) => Ok((user_id(id)?, format!("{id:?}"))),
+        None => Ok((Id::EMPTY, every.to_owned())),
+    }
 }
 
 fn user_id(id: &str) -> Result<Id> {

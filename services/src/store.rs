@@ -797,22 +797,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut store = Store::open(&dir.path().join("store.sqlite"), 0o600).unwrap();
         let now = user("ann", 6);
-        let v1 = StoredUserV1 {
-            version: 1,
-            id: now.id.clone(),
-            generation: now.generation,
-            updated_unix_ms: now.updated_unix_ms,
-            fit: now.fit,
-            chosen: now.chosen,
-            refits_since_choice: now.refits_since_choice,
-            size_at_choice: now.size_at_choice,
-            new_samples: now.new_samples,
-            last_refit: now.last_refit,
-            accepted: now.accepted,
-            labels: now.labels.clone(),
-            samples: now.samples.clone(),
-            rng: now.rng,
-        };
+        let v1 = v1_fields(1, &now);
         insert_raw(&store, "ann", postcard::to_allocvec(&v1).unwrap());
         let loaded = store.load("ann").unwrap().unwrap();
         assert_eq!(
@@ -841,6 +826,26 @@ mod tests {
         // Rewritten, the version-1 user is stored as the current version.
         store.save([&loaded]).unwrap();
         assert_eq!(store.load("ann").unwrap(), Some(loaded));
+    }
+
+    /// `now`'s version-1 fields, marked `version`.
+    fn v1_fields(version: u32, now: &StoredUser) -> StoredUserV1 {
+        StoredUserV1 {
+            version,
+            id: now.id.clone(),
+            generation: now.generation,
+            updated_unix_ms: now.updated_unix_ms,
+            fit: now.fit,
+            chosen: now.chosen,
+            refits_since_choice: now.refits_since_choice,
+            size_at_choice: now.size_at_choice,
+            new_samples: now.new_samples,
+            last_refit: now.last_refit,
+            accepted: now.accepted,
+            labels: now.labels.clone(),
+            samples: now.samples.clone(),
+            rng: now.rng,
+        }
     }
 
     /// The version-2 layout, written out here independently of
@@ -875,22 +880,7 @@ mod tests {
             ..user("cid", 5)
         };
         let v2 = StoredUserV2 {
-            v1: StoredUserV1 {
-                version: 2,
-                id: now.id.clone(),
-                generation: now.generation,
-                updated_unix_ms: now.updated_unix_ms,
-                fit: now.fit,
-                chosen: now.chosen,
-                refits_since_choice: now.refits_since_choice,
-                size_at_choice: now.size_at_choice,
-                new_samples: now.new_samples,
-                last_refit: now.last_refit,
-                accepted: now.accepted,
-                labels: now.labels.clone(),
-                samples: now.samples.clone(),
-                rng: now.rng,
-            },
+            v1: v1_fields(2, &now),
             warm: now.warm,
         };
         insert_raw(&store, "cid", postcard::to_allocvec(&v2).unwrap());
