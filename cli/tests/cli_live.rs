@@ -340,7 +340,7 @@ fn control_reads_and_changes_a_running_service() {
     // As soon as p1 is served, its model is fixed: every fit of p1 uses it
     // (the calibration thread does the request once p1's first frame has
     // passed its alignment). On this recording the automatic choice takes
-    // cst; `services/tests/control_before_first_frame.rs` shows that only
+    // cst; `services/tests/live/control_before_first_frame.rs` shows that only
     // the force explains another model.
     let started = Instant::now();
     loop {
@@ -435,7 +435,7 @@ fn control_reads_and_changes_a_running_service() {
         serde_json::json!([[1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0]])
     );
 
-    // The force is undone (its effect: `services/tests/settings_persist.rs`).
+    // The force is undone (its effect: `services/tests/live/settings_persist.rs`).
     let (status, stdout, stderr) = control(&prefix, &["clear-settings", "p1"]);
     assert!(status.success(), "{stderr}");
     assert!(

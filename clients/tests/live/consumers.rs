@@ -2,7 +2,7 @@
 //! the test and frames from the estimator process, and `CorrectedStream` fed by a stand-in for
 //! the service, under each wake policy (printing the wake-up latency it saw).
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

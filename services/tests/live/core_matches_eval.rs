@@ -4,7 +4,7 @@
 //! This pins the calibration logic; `live_matches_eval` adds the real
 //! processes and the stream alignment.
 
-mod common;
+use crate::common;
 
 use common::simulate;
 use gazecal_engine::geometry::angular_distance;

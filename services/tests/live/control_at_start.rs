@@ -3,7 +3,7 @@
 //! request goes out while no server exists (it reaches nobody), and the client library sends
 //! it again until a server has it — even a `ResetUser`, which is never sent twice to a server.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

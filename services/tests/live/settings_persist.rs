@@ -5,7 +5,7 @@
 //! user are done in the order they came (also while they wait for the
 //! user's first frame).
 
-mod common;
+use crate::common;
 
 use common::simulate;
 use gazecal_engine::ModelKind;

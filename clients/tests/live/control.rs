@@ -3,7 +3,7 @@
 //! a client it has not connected to yet. Every op is asked again, as a copy with the same
 //! request id (which the service uses not to do a reset or delete twice), and answered.
 
-mod common;
+use crate::common;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -48,7 +48,7 @@ fn an_unanswered_read_is_asked_again_and_answered() {
 
 /// A reset is sent again too, as a copy with the same request id, which
 /// the service recognises and does not do twice
-/// (`services/tests/resent_requests.rs`).
+/// (`services/tests/live/resent_requests.rs`).
 #[test]
 fn an_unanswered_reset_is_sent_again_as_a_copy() {
     let prefix = unique_prefix("control-reset");

@@ -7,7 +7,7 @@
 //! serving, whose VFOA that thread names, names the third target from the
 //! start.
 
-mod common;
+use crate::common;
 
 use common::{unique_prefix, Input, ServiceProcess};
 use gazecal_clients::transport;

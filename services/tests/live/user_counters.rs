@@ -4,7 +4,7 @@
 //! and comes back starts counting afresh, and a frame refused before its
 //! user had a slot (over capacity) is nobody's.
 
-mod common;
+use crate::common;
 
 use gazecal_ipc_types::{
     monotonic_ns, ControlOp, ControlRequest, ControlResponse, GazeFrame, Id, RejectReason, Status,

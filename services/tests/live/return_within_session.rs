@@ -4,7 +4,7 @@
 //! even before the store's writer has committed it, when the store holds an
 //! older state) and without one (kept in memory). What the control API set for them comes back too.
 
-mod common;
+use crate::common;
 
 use common::simulate;
 use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode, ModelParams};

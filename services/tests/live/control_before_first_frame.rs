@@ -3,7 +3,7 @@
 //! model as soon as someone appears) is done once the first has, not
 //! dropped: the IPC thread answered that it is applied.
 
-mod common;
+use crate::common;
 
 use common::simulate;
 use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode};

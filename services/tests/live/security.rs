@@ -1,7 +1,7 @@
 //! Files a running service creates are owner-only: its iceoryx2 shared memory and management
 //! files (iceoryx2 without its `dev_permissions` feature) and its calibration store.
 
-mod common;
+use crate::common;
 
 use common::{unique_prefix, ServiceProcess};
 use std::collections::HashSet;

@@ -3,7 +3,7 @@
 //! delete is not half-done (forgotten by the IPC thread, kept by the
 //! calibration) — and done once the queue has room.
 
-mod common;
+use crate::common;
 
 use gazecal_ipc_types::{
     monotonic_ns, ControlOp, ControlRequest, Id, ModelCode, ModelParams, Status, CORRECTED_FLAG_CALIBRATED,

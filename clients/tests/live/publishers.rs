@@ -1,7 +1,7 @@
 //! The publisher processes over real shared memory: every sample arrives, in order, with the
 //! recording's values; pacing; invalid records; a killed publisher; the replay API.
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

@@ -4,7 +4,7 @@
 //! and a consumer that subscribes is served every frame published after it
 //! did, however often consumers come and go.
 
-mod common;
+use crate::common;
 
 use common::{unique_prefix, Input, ServiceProcess};
 use gazecal_clients::control::ControlClient;

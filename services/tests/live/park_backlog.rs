@@ -4,7 +4,7 @@
 //! them is parked — written and freed — at a later flush, none is kept for
 //! good.
 
-mod common;
+use crate::common;
 
 use gazecal_ipc_types::{GazeFrame, Id};
 use gazecal_service::messages::Inbound;

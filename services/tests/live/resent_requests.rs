@@ -5,7 +5,7 @@
 //! as busy was not done, so its copy is; id 0 (no id chosen) is never
 //! taken for a copy.
 
-mod common;
+use crate::common;
 
 use gazecal_ipc_types::{monotonic_ns, ControlOp, ControlRequest, Id, Status};
 use gazecal_service::hot::{HotState, KnownParams};

@@ -3,7 +3,7 @@
 //! expired and free their slots for newcomers, and the control API lists
 //! and describes users.
 
-mod common;
+use crate::common;
 
 use common::{unique_prefix, ServiceProcess};
 use gazecal_clients::transport;

@@ -6,7 +6,7 @@
 //! user whose `Left` was lost leaves — is parked in the store — when
 //! another joins in their slot.
 
-mod common;
+use crate::common;
 
 use common::simulate;
 use gazecal_ipc_types::{monotonic_ns, Id};

@@ -5,7 +5,7 @@
 //! in-process on the same recording) frame for frame, and calibration must
 //! lower the error against the truth.
 
-mod common;
+use crate::common;
 
 use common::{simulate, unique_prefix, ServiceProcess};
 use gazecal_clients::consumer::{CorrectedStream, Wake};
