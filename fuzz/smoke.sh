@@ -36,8 +36,13 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
     fi
 fi
 
+# cargo-fuzz builds with one codegen unit unless told: 16 took 5 min 18 s
+# instead of 6 min 4 s on a cold build, for about the same exec rate
+# (fuzz/README.md). `run` must be given the same flags, or it builds again.
+build_flags=(--codegen-units 16)
+
 echo "fuzz smoke: building the targets ($how)"
-if ! "${toolchain[@]}" fuzz build; then
+if ! "${toolchain[@]}" fuzz build "${build_flags[@]}"; then
     if [ "$how" = "nightly" ]; then
         echo "fuzz smoke: the build failed" >&2
         exit 1
@@ -53,7 +58,7 @@ for target in "${targets[@]}"; do
     echo "fuzz smoke: $target for ${seconds}s"
     mkdir -p "$scratch/$target"
     # The first directory receives new inputs; the committed corpus is only read.
-    if ! "${toolchain[@]}" fuzz run "$target" "$scratch/$target" "corpus/$target" -- \
+    if ! "${toolchain[@]}" fuzz run "${build_flags[@]}" "$target" "$scratch/$target" "corpus/$target" -- \
         -max_total_time="$seconds" -print_final_stats=1 2>"$scratch/$target.log"; then
         tail -n 60 "$scratch/$target.log" >&2
         echo "fuzz smoke: $target CRASHED; reproducer in fuzz/artifacts/$target/" >&2
