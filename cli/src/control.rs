@@ -1,7 +1,9 @@
 //! `gazecal control`: the control API of a running service (`<prefix>/v1/control`) from the
 //! shell — who is served and with what model, the input counters, and the writes: reset a
 //! user, force a model, set the refit policy, clear those settings. Where `gazecal users` works on the calibration
-//! store (running service or not), this works on the service's memory and needs it running.
+//! store (running service or not), this asks the running service, which alone may write a
+//! user's state while it runs: the settings of a user it does not serve now it changes in
+//! their calibration kept in memory or in its store.
 
 use anyhow::{bail, Context, Result};
 use gazecal_clients::control::ControlClient;
@@ -62,10 +64,12 @@ enum ControlCommand {
         /// The user's id.
         id: String,
     },
-    /// Fix a served user's model, or give the choice back to the service (`auto`, also over
-    /// a fixed model in the configuration). Kept with the user's calibration, in the store
-    /// too: it outlasts a leave, a restart and a change of the configuration (another
-    /// `force`, `clear-settings` or `gazecal users delete` undoes it).
+    /// Fix a user's model, or give the choice back to the service (`auto`, also over a fixed
+    /// model in the configuration). Kept with the user's calibration, in the store too: it
+    /// outlasts a leave, a restart and a change of the configuration (another `force`,
+    /// `clear-settings` or `gazecal users delete` undoes it). A user not served now gets it
+    /// in their calibration kept in memory or the store, for their return ("unknown user" if
+    /// the service keeps them nowhere).
     Force {
         /// The user's id.
         id: String,
@@ -76,9 +80,9 @@ enum ControlCommand {
     /// When to refit: after a number of new samples and/or seconds; both 0 refits on every
     /// new sample. `clear-settings` gives the user the configuration's policy back.
     RefitPolicy {
-        /// Only this served user (default: every user served or in the service's memory now;
-        /// users new to the service start with the configured policy, and users parked in the
-        /// store keep theirs).
+        /// Only this user, served or kept in memory or the store (default: every user served or
+        /// in the service's memory now; users new to the service start with the configured
+        /// policy, and users parked in the store keep theirs).
         /// Kept with the user's calibration, in the store too, over the configuration's.
         #[arg(long, value_name = "ID")]
         user: Option<String>,
@@ -89,9 +93,10 @@ enum ControlCommand {
         #[arg(long, value_name = "S")]
         every_seconds: f64,
     },
-    /// Undo `force` and `refit-policy` for a served user (or, with `--all`, every user served
-    /// or in the service's memory now): their model choice and refit policy follow the configuration
-    /// again, in the store too. Their calibration is kept (`reset` erases it).
+    /// Undo `force` and `refit-policy` for a user — served, or kept in memory or the store —
+    /// (or, with `--all`, every user served or in the service's memory now): their model
+    /// choice and refit policy follow the configuration again, in the store too. Their
+    /// calibration is kept (`reset` erases it).
     ClearSettings {
         /// The user's id.
         #[arg(required_unless_present = "all")]
@@ -233,6 +238,14 @@ impl Session {
             status => {
                 let who = request.user.as_str().unwrap_or("");
                 let what = match &status {
+                    Ok(Status::UnknownUser)
+                        if matches!(
+                            op,
+                            ControlOp::ForceModel | ControlOp::SetRefitPolicy | ControlOp::ClearSettings
+                        ) =>
+                    {
+                        format!("the service neither serves nor keeps a user {who:?}")
+                    }
                     Ok(Status::UnknownUser) => format!("the service serves no user {who:?}"),
                     Ok(Status::Busy) => {
                         format!("the service stayed busy for {:?}; nothing changed", self.timeout)

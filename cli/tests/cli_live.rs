@@ -443,10 +443,18 @@ fn control_reads_and_changes_a_running_service() {
         "{stdout}"
     );
 
-    for args in [["reset", "nobody"], ["clear-settings", "nobody"]] {
+    // A reset needs a served user; a setting also reaches one kept in the
+    // store (`services/tests/live/settings_away.rs`), and nobody is kept.
+    for (args, says) in [
+        (["reset", "nobody"], "serves no user \"nobody\""),
+        (
+            ["clear-settings", "nobody"],
+            "neither serves nor keeps a user \"nobody\"",
+        ),
+    ] {
         let (status, _, stderr) = control(&prefix, &args);
         assert!(!status.success());
-        assert!(stderr.contains("serves no user \"nobody\""), "{args:?}: {stderr}");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
     }
     let (status, _, stderr) = control(&prefix, &["clear-settings"]);
     assert_eq!(status.code(), Some(2), "an id or --all is required: {stderr}");

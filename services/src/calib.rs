@@ -25,7 +25,7 @@ use gazecal_eval::protocol::{task_seed, Method, Row};
 use gazecal_eval::session::{LabelSource, SessionAdapter, SessionSink};
 use gazecal_ipc_types::{
     ActionEvent, ControlOp, ControlRequest, CorrectedGaze, GazeFrame, Id, ModelCode, ModelParams, Payload,
-    SpeechEvent, StreamCode, TargetUpdate, VfoaKind, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
+    SpeechEvent, Status, StreamCode, TargetUpdate, VfoaKind, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
 };
 use std::collections::HashMap;
 
@@ -238,6 +238,11 @@ impl Calibration {
             }
             Inbound::Control(request) => {
                 self.control(&request, out);
+                Ok(())
+            }
+            Inbound::ControlAway(request) => {
+                let status = self.control_away(&request, out);
+                out(Outbound::Answered { request, status });
                 Ok(())
             }
         };
@@ -577,27 +582,66 @@ impl Calibration {
                         publish_params(cal, name, *slot, out);
                     }
                 }
-                ControlOp::ForceModel => {
-                    let kind = ModelCode::from_code(request.model).and_then(model_kind);
-                    let choice = kind.map_or(StoredModelChoice::Auto, StoredModelChoice::Fixed);
-                    cal.settings.model = Some(choice);
-                    apply_settings(cal, self.config.online);
-                }
-                ControlOp::SetRefitPolicy => {
-                    cal.settings.refit = Some(StoredRefit {
-                        every_samples: (request.refit_every_samples > 0)
-                            .then_some(request.refit_every_samples),
-                        every_seconds: (request.refit_every_seconds > 0.0)
-                            .then_some(request.refit_every_seconds),
-                    });
-                    apply_settings(cal, self.config.online);
-                }
-                ControlOp::ClearSettings => {
-                    cal.settings = NO_SETTINGS;
+                ControlOp::ForceModel | ControlOp::SetRefitPolicy | ControlOp::ClearSettings => {
+                    change_settings(&mut cal.settings, request, op);
                     apply_settings(cal, self.config.online);
                 }
                 _ => {}
             }
+        }
+    }
+
+    /// A settings request for a user the IPC thread does not serve
+    /// ([`Inbound::ControlAway`]): done on their calibration in memory if
+    /// they have one, else on their stored one, which is read, changed and
+    /// written back like a leaving user's (so that a return at once reads
+    /// the change); returns what became of it.
+    fn control_away(&mut self, request: &ControlRequest, out: &mut impl FnMut(Outbound)) -> Status {
+        let Ok(op) = request.op() else {
+            return Status::InvalidRequest;
+        };
+        let Some(name) = request.user.as_str().ok().filter(|name| !name.is_empty()) else {
+            return Status::InvalidRequest;
+        };
+        if self.slots.contains_key(name) || self.deferred.iter().any(|r| r.user == request.user) {
+            // Served after all (their `Left` was dropped), or requests of
+            // theirs wait for their first frame: done as theirs, in order.
+            self.control(request, out);
+            return Status::Ok;
+        }
+        let online = self.config.online;
+        if let Some(cal) = self.calibration_of_mut(name) {
+            change_settings(&mut cal.settings, request, op);
+            apply_settings(cal, online);
+            cal.dirty = true;
+            return Status::Ok;
+        }
+        let Some(persist) = self.persist.as_mut() else {
+            return Status::UnknownUser;
+        };
+        let stored = match persist.load(name) {
+            Ok(Some(stored)) => stored,
+            Ok(None) => return Status::UnknownUser,
+            Err(e) => {
+                tracing::error!(
+                    user = name,
+                    "cannot read the stored calibration to change its settings: {e}"
+                );
+                return Status::Internal;
+            }
+        };
+        let mut settings = stored.settings.unwrap_or(NO_SETTINGS);
+        change_settings(&mut settings, request, op);
+        let changed = StoredUser {
+            settings: (settings != NO_SETTINGS).then_some(settings),
+            updated_unix_ms: unix_ms_now(),
+            ..StoredUser::clone(&stored)
+        };
+        if persist.park(changed) {
+            tracing::info!(user = name, op = ?op, "settings changed in the store");
+            Status::Ok
+        } else {
+            Status::Busy
         }
     }
 
@@ -653,6 +697,26 @@ impl Calibration {
             *entry = Some(Box::new(fresh));
         }
         tracing::info!(user = name, "deleted");
+    }
+}
+
+/// What a settings request (`ForceModel`, `SetRefitPolicy`,
+/// `ClearSettings`) changes in a user's settings; the one rule for users in
+/// memory and in the store alike.
+fn change_settings(settings: &mut StoredSettings, request: &ControlRequest, op: ControlOp) {
+    match op {
+        ControlOp::ForceModel => {
+            let kind = ModelCode::from_code(request.model).and_then(model_kind);
+            settings.model = Some(kind.map_or(StoredModelChoice::Auto, StoredModelChoice::Fixed));
+        }
+        ControlOp::SetRefitPolicy => {
+            settings.refit = Some(StoredRefit {
+                every_samples: (request.refit_every_samples > 0).then_some(request.refit_every_samples),
+                every_seconds: (request.refit_every_seconds > 0.0).then_some(request.refit_every_seconds),
+            });
+        }
+        ControlOp::ClearSettings => *settings = NO_SETTINGS,
+        _ => {}
     }
 }
 

@@ -4,8 +4,8 @@
 
 use crate::registry::SlotRef;
 use gazecal_ipc_types::{
-    ActionEvent, ControlRequest, CorrectedGaze, GazeFrame, Id, ModelParams, SpeechEvent, TargetUpdate,
-    Watermark,
+    ActionEvent, ControlRequest, CorrectedGaze, GazeFrame, Id, ModelParams, SpeechEvent, Status,
+    TargetUpdate, Watermark,
 };
 
 /// IPC thread → calibration thread.
@@ -47,6 +47,12 @@ pub enum Inbound {
     /// model, refit policy, clear settings, delete); already answered by
     /// the IPC thread.
     Control(ControlRequest),
+    /// A request that changes a user's settings (force model, refit
+    /// policy, clear settings) for a user the IPC thread does not serve:
+    /// done on what the service keeps of them (in memory, else their stored
+    /// calibration) and answered with [`Outbound::Answered`], because only
+    /// the calibration thread knows whether they are kept anywhere.
+    ControlAway(ControlRequest),
 }
 
 /// Calibration thread → IPC thread.
@@ -63,4 +69,14 @@ pub enum Outbound {
     },
     /// A corrected frame in ordered serving.
     Corrected(CorrectedGaze),
+    /// What became of an [`Inbound::ControlAway`] request: `Ok` (done),
+    /// `UnknownUser` (neither in memory nor stored), `Busy` (the store's
+    /// writer is backed up: nothing changed) or `Internal` (the store could
+    /// not be read).
+    Answered {
+        /// The request.
+        request: ControlRequest,
+        /// Its status.
+        status: Status,
+    },
 }

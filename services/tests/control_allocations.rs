@@ -9,8 +9,9 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use gazecal_ipc_types::{monotonic_ns, ControlOp, ControlRequest, Id, ModelCode, Status};
-use gazecal_service::hot::{HotState, KnownParams};
+use gazecal_ipc_types::{monotonic_ns, ControlOp, ControlRequest, ControlResponse, Id, ModelCode, Status};
+use gazecal_service::hot::{away_answer, Answer, HotState, Installed, KnownParams};
+use gazecal_service::messages::Outbound;
 use gazecal_service::ServiceConfig;
 
 /// Counts the allocations (and reallocations) of the thread that set
@@ -60,7 +61,7 @@ fn answering_control_requests_allocates_nothing() {
     let config = ServiceConfig::default();
     // Room for the joins and frames below, then full for the last writes.
     let users = 40u64;
-    let (mut to_calib, _from_hot) = rtrb::RingBuffer::new(2 * users as usize + 3);
+    let (mut to_calib, _from_hot) = rtrb::RingBuffer::new(2 * users as usize + 4);
     let mut state = HotState::new(&config, KnownParams::new(), &mut to_calib);
     // Joined in an order other than the list's.
     for k in (0..users).rev() {
@@ -79,6 +80,10 @@ fn answering_control_requests_allocates_nothing() {
     let forced = ControlRequest {
         model: ModelCode::Cst.code(),
         ..named(ControlOp::ForceModel)
+    };
+    let away = ControlRequest {
+        user: Id::new("zz").unwrap(),
+        ..forced
     };
     let requests = [
         page(0),
@@ -103,6 +108,8 @@ fn answering_control_requests_allocates_nothing() {
         },
         forced,
         named(ControlOp::ClearSettings),
+        // A setting for a user not served: waits for the calibration thread.
+        away,
         // The queue is full from here on: Busy, with its message.
         named(ControlOp::SetRefitPolicy),
         ControlRequest {
@@ -110,13 +117,33 @@ fn answering_control_requests_allocates_nothing() {
             ..named(ControlOp::DeleteUser)
         },
     ];
-    let mut answers = Vec::with_capacity(requests.len());
+    let mut answers = Vec::with_capacity(requests.len() + 1);
+    let mut installed = None;
     let n = allocations(|| {
         for request in &requests {
-            answers.push(state.answer(request));
+            answers.push(state.answer(request, true));
         }
+        // The calibration thread's answer to the request that waited.
+        installed = Some(state.install(Outbound::Answered {
+            request: away,
+            status: Status::UnknownUser,
+        }));
+        // And the response made of it.
+        answers.push(Answer::Now(away_answer(&away, Status::UnknownUser)));
     });
     assert_eq!(n, 0, "allocations while answering");
+    assert!(matches!(answers[11], Answer::Later), "{:?}", answers[11]);
+    match installed {
+        Some(Installed::Answered { request, status }) => {
+            assert_eq!(request, away);
+            assert_eq!(status, Status::UnknownUser);
+            let response = away_answer(&request, status);
+            assert_eq!(response.status().unwrap(), Status::UnknownUser);
+            assert!(response.message().unwrap().contains("neither served nor kept"));
+        }
+        _ => panic!("the waiting request's answer is to be sent"),
+    }
+    let answers: Vec<ControlResponse> = answers.into_iter().filter_map(Answer::now).collect();
 
     // The answers are the real ones.
     let listed: Vec<String> = answers[..3]
@@ -150,7 +177,8 @@ fn answering_control_requests_allocates_nothing() {
             Ok,
             Ok,
             Busy,
-            Busy
+            Busy,
+            UnknownUser
         ]
     );
     assert!(

@@ -11,16 +11,17 @@ use gazecal_ipc_types::{ControlRequest, Id};
 /// (one every 200 ms) while other clients ask between them.
 pub const REMEMBERED: usize = 64;
 
-/// What identifies a request and its copies.
+/// What identifies a request and its copies (also of requests waiting for
+/// the calibration thread's answer, `super::awaiting`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Key {
+pub(super) struct Key {
     request_id: u64,
     op: u32,
     user: Id,
 }
 
 impl Key {
-    fn of(request: &ControlRequest) -> Key {
+    pub(super) fn of(request: &ControlRequest) -> Key {
         Key {
             request_id: request.request_id,
             op: request.op,

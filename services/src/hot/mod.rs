@@ -25,9 +25,10 @@
 //! no port and can be driven in-process (the `hot_tick` bench).
 
 mod answered;
+mod awaiting;
 mod state;
 
-pub use state::{ContextSample, HotState, Installed};
+pub use state::{away_answer, Answer, ContextSample, HotState, Installed};
 
 use crate::config::{ServiceConfig, Serving, WakePolicy, DEFAULT_SPIN_US};
 use crate::doorbell::Doorbell;
@@ -35,11 +36,13 @@ use crate::guard::Rejects;
 use crate::messages::{Inbound, Outbound};
 use crate::registry::UserKey;
 use anyhow::Context;
+use awaiting::Awaiting;
 use gazecal_ipc_types::monotonic_ns;
 use gazecal_ipc_types::{
     qos, ActionEvent, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, ModelParams, Payload,
     ServiceNames, SpeechEvent, TargetUpdate, Watermark,
 };
+use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -51,6 +54,9 @@ use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunError, WaitSetRunResult
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
+
+/// The handle of a control request received, to answer it with.
+type ControlHandle = ActiveRequest<ipc::Service, ControlRequest, (), ControlResponse, ()>;
 
 /// What the IPC thread received, refused (per reason), lost and published.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -252,6 +258,8 @@ pub fn run(
     let mut targets = [TargetUpdate::ZEROED; BATCH];
     let mut speech = [SpeechEvent::ZEROED; BATCH];
     let mut actions = [ActionEvent::ZEROED; BATCH];
+    // Control requests waiting for the calibration thread's answer.
+    let mut awaiting: Awaiting<ControlHandle> = Awaiting::new();
     tracing::info!(prefix = config.prefix, capacity = config.capacity, "serving");
 
     while !stop.load(Ordering::Relaxed) {
@@ -335,6 +343,14 @@ pub fn run(
                     let _ = ports.params_event.notify();
                 }
                 Installed::Corrected(c) => publish(&ports, c, &mut state, &mut unnotified)?,
+                Installed::Answered { request, status } => {
+                    // The client may have given up meanwhile.
+                    if let Some(handle) = awaiting.answered(&request) {
+                        if let Err(e) = handle.send_copy(away_answer(&request, status)) {
+                            tracing::debug!(user = %request.user, "a control answer found no client: {e:?}");
+                        }
+                    }
+                }
                 Installed::Nothing => {}
             }
         }
@@ -347,8 +363,21 @@ pub fn run(
             };
             requests += 1;
             let request = *active;
-            let response = state.answer(&request);
-            active.send_copy(response).context("control response")?;
+            if awaiting.has_copy_of(&request) {
+                // Asked again while the calibration thread has not answered:
+                // the answer goes to this copy, and nothing is done twice.
+                let _ = awaiting.keep(&request, active);
+                continue;
+            }
+            match state.answer(&request, awaiting.has_room()) {
+                Answer::Now(response) => active.send_copy(response).context("control response")?,
+                Answer::Later => {
+                    if awaiting.keep(&request, active).is_err() {
+                        // Not reached: `answer` was told whether there is room.
+                        tracing::warn!(user = %request.user, "a control request could not wait for its answer");
+                    }
+                }
+            }
         }
         work += requests;
 

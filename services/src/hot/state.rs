@@ -69,6 +69,41 @@ pub enum Installed {
     Corrected(CorrectedGaze),
     /// Nothing (parameters of a user who has left since).
     Nothing,
+    /// The answer to a request that waited for the calibration thread
+    /// ([`Answer::Later`]), for the client still waiting for it.
+    /// (Its response is [`away_answer`]'s, made by the caller: this enum
+    /// stays small on the path of every corrected frame.)
+    Answered {
+        /// The request.
+        request: ControlRequest,
+        /// What became of it.
+        status: Status,
+    },
+}
+
+/// How the IPC thread answers a control request.
+#[derive(Debug, Clone, Copy)]
+// Returned once per control request, never stored: boxing the response
+// would allocate on the IPC thread.
+#[allow(clippy::large_enum_variant)]
+pub enum Answer {
+    /// At once, with this response.
+    Now(ControlResponse),
+    /// Later: the request was forwarded to the calibration thread, which
+    /// alone knows whether the user is kept anywhere (a settings request for
+    /// a user not served); its answer comes back as
+    /// [`Installed::Answered`].
+    Later,
+}
+
+impl Answer {
+    /// The response, if answered at once.
+    pub fn now(self) -> Option<ControlResponse> {
+        match self {
+            Answer::Now(response) => Some(response),
+            Answer::Later => None,
+        }
+    }
 }
 
 /// The IPC thread's state (see the module doc).
@@ -444,6 +479,7 @@ impl<'a> HotState<'a> {
                 Installed::Params(params)
             }
             Outbound::Corrected(c) => Installed::Corrected(c),
+            Outbound::Answered { request, status } => Installed::Answered { request, status },
         }
     }
 
@@ -485,8 +521,48 @@ impl<'a> HotState<'a> {
     }
 
     /// Answers a control request (counted as received); requests that
-    /// change calibration state are forwarded to the calibration thread.
-    pub fn answer(&mut self, request: &ControlRequest) -> ControlResponse {
+    /// change calibration state are forwarded to the calibration thread. A
+    /// settings request for a user not served is answered [`Answer::Later`]
+    /// if the caller `can_wait` for the calibration thread's answer (has
+    /// room to keep the request), else `Busy`.
+    pub fn answer(&mut self, request: &ControlRequest, can_wait: bool) -> Answer {
+        if let Some(answer) = self.answer_away(request, can_wait) {
+            return answer;
+        }
+        Answer::Now(self.answer_now(request))
+    }
+
+    /// [`Answer::Later`] (or `Busy`) for a valid settings request of a named
+    /// user not served; `None` for any other request.
+    fn answer_away(&mut self, request: &ControlRequest, can_wait: bool) -> Option<Answer> {
+        let op = request.op().ok()?;
+        let settings = matches!(
+            op,
+            ControlOp::ForceModel | ControlOp::SetRefitPolicy | ControlOp::ClearSettings
+        );
+        let named = request.user.as_str().is_ok_and(|name| !name.is_empty());
+        if !settings
+            || !named
+            || request.validate().is_err()
+            || self.registry.get(request.user.as_bytes()).is_some()
+        {
+            return None;
+        }
+        self.stats.received += 1;
+        if !can_wait {
+            let mut r = ControlResponse::reply(request, Status::Busy);
+            r.set_message("too many requests for users not served wait for the calibration thread: nothing changed; retry");
+            return Some(Answer::Now(r));
+        }
+        if self.to_calib.push(Inbound::ControlAway(*request)).is_err() {
+            return Some(Answer::Now(behind(request)));
+        }
+        self.forwarded = true;
+        Some(Answer::Later)
+    }
+
+    /// The answer to every request but [`HotState::answer_away`]'s.
+    fn answer_now(&mut self, request: &ControlRequest) -> ControlResponse {
         self.stats.received += 1;
         if let Err(e) = request.validate() {
             self.stats
@@ -581,6 +657,19 @@ impl<'a> HotState<'a> {
             }
         }
     }
+}
+
+/// The response to a settings request for a user not served
+/// ([`Answer::Later`]), from what the calibration thread made of it.
+pub fn away_answer(request: &ControlRequest, status: Status) -> ControlResponse {
+    let mut r = ControlResponse::reply(request, status);
+    r.set_message(match status {
+        Status::Ok => "not served now: applied to their kept calibration, for their return",
+        Status::UnknownUser => "neither served nor kept (in memory or the store)",
+        Status::Busy => "the store's writer is behind: nothing changed; retry",
+        _ => "their stored calibration could not be read: nothing changed (see the service's log)",
+    });
+    r
 }
 
 /// The answer to a request that changes calibration state, done (queued

@@ -64,7 +64,7 @@ fn writes_are_refused_while_the_calibration_queue_is_full_and_change_nothing() {
         ControlOp::DeleteUser,
     ] {
         let who = if op == ControlOp::DeleteUser { kept } else { served };
-        let response = state.answer(&request(op, who));
+        let response = state.answer(&request(op, who), true).now().unwrap();
         assert_eq!(
             response.status(),
             Ok(Status::Busy),
@@ -91,7 +91,10 @@ fn writes_are_refused_while_the_calibration_queue_is_full_and_change_nothing() {
         "kept is served its stored model"
     );
     assert_eq!(first.params_generation, 3);
-    let response = state.answer(&request(ControlOp::DeleteUser, fresh));
+    let response = state
+        .answer(&request(ControlOp::DeleteUser, fresh), true)
+        .now()
+        .unwrap();
     assert_eq!(response.status(), Ok(Status::Ok));
     let first = frame(&mut state, fresh).unwrap();
     assert_eq!(

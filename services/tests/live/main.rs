@@ -21,6 +21,7 @@ mod resent_requests;
 mod return_within_session;
 mod scene_capacity;
 mod security;
+mod settings_away;
 mod settings_persist;
 mod user_counters;
 mod watched;

@@ -34,15 +34,18 @@ fn a_copy_of_a_reset_or_delete_done_is_answered_not_done_again() {
     };
 
     for op in [ControlOp::ResetUser, ControlOp::DeleteUser] {
-        let first = state.answer(&request(op, 42));
+        let first = state.answer(&request(op, 42), true).now().unwrap();
         assert_eq!(first.status(), Ok(Status::Ok), "{op:?}");
-        let copy = state.answer(&request(op, 42));
+        let copy = state.answer(&request(op, 42), true).now().unwrap();
         assert_eq!(copy, first, "{op:?}: the copy gets the first answer");
         assert_eq!(controls_forwarded(), 1, "{op:?} done once");
-        assert_eq!(state.answer(&request(op, 43)).status(), Ok(Status::Ok));
+        assert_eq!(
+            state.answer(&request(op, 43), true).now().unwrap().status(),
+            Ok(Status::Ok)
+        );
         assert_eq!(controls_forwarded(), 1, "{op:?}: another id is another request");
-        state.answer(&request(op, 0));
-        state.answer(&request(op, 0));
+        state.answer(&request(op, 0), true).now().unwrap();
+        state.answer(&request(op, 0), true).now().unwrap();
         assert_eq!(controls_forwarded(), 2, "{op:?}: id 0 is no copy");
     }
     // The same id for another user is another request.
@@ -53,17 +56,26 @@ fn a_copy_of_a_reset_or_delete_done_is_answered_not_done_again() {
         user: p2,
         ..request(ControlOp::ResetUser, 42)
     };
-    assert_eq!(state.answer(&other).status(), Ok(Status::Ok));
+    assert_eq!(state.answer(&other, true).now().unwrap().status(), Ok(Status::Ok));
     assert_eq!(controls_forwarded(), 1);
 
     // Busy: nothing was done, so the copy is done.
     for k in 0..8 {
-        state.answer(&request(ControlOp::ResetUser, 100 + k));
+        state
+            .answer(&request(ControlOp::ResetUser, 100 + k), true)
+            .now()
+            .unwrap();
     }
-    let busy = state.answer(&request(ControlOp::ResetUser, 60));
+    let busy = state
+        .answer(&request(ControlOp::ResetUser, 60), true)
+        .now()
+        .unwrap();
     assert_eq!(busy.status(), Ok(Status::Busy));
     assert_eq!(controls_forwarded(), 8);
-    let copy = state.answer(&request(ControlOp::ResetUser, 60));
+    let copy = state
+        .answer(&request(ControlOp::ResetUser, 60), true)
+        .now()
+        .unwrap();
     assert_eq!(copy.status(), Ok(Status::Ok));
     assert_eq!(controls_forwarded(), 1, "done when there was room");
 }

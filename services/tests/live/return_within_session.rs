@@ -190,7 +190,14 @@ fn the_first_frame_of_a_returning_user_is_corrected_with_their_kept_parameters()
     let returned = |state: &mut HotState<'_>, t: f64, now: f64| {
         // Idle past the timeout: expired, everyone gone.
         state.expire_idle(now);
-        assert_eq!(state.answer(&ControlRequest::new(ControlOp::ListUsers)).total, 0);
+        assert_eq!(
+            state
+                .answer(&ControlRequest::new(ControlOp::ListUsers), true)
+                .now()
+                .unwrap()
+                .total,
+            0
+        );
         state
             .frame(frame(t, 0), monotonic_ns(), now + 0.1)
             .expect("served again")
@@ -211,7 +218,7 @@ fn the_first_frame_of_a_returning_user_is_corrected_with_their_kept_parameters()
         ..ControlRequest::new(ControlOp::DeleteUser)
     };
     state.expire_idle(20.0);
-    let answer: ControlResponse = state.answer(&delete);
+    let answer: ControlResponse = state.answer(&delete, true).now().unwrap();
     assert_eq!(answer.status(), Ok(Status::Ok));
     let after_delete = returned(&mut state, 3.0, 30.0);
     assert_eq!(

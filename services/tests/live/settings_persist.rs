@@ -9,7 +9,7 @@ use crate::common;
 
 use common::simulate;
 use gazecal_engine::ModelKind;
-use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode};
+use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode, Status};
 use gazecal_service::messages::{Inbound, Outbound};
 use gazecal_service::store::{Store, StoredModelChoice, StoredRefit, StoredSettings};
 use gazecal_simulator::Scenario;
@@ -250,4 +250,131 @@ fn clearing_every_user_reaches_users_whose_first_frames_wait_in_alignment() {
     let cleared = session(dir.path(), &first, p1, &[forcing(p1, forced), everyone]);
     assert_eq!(cleared, plain, "the force was cleared after it was done");
     assert_eq!(stored_settings(dir.path(), "p1"), None);
+}
+
+/// Hands each of `requests` to a calibration on the store in `dir` as the
+/// IPC thread does for a user it does not serve (`ControlAway`), before any
+/// frame (a service started while the users are away), then closes the
+/// store; the status each was answered with.
+fn away(dir: &Path, requests: &[ControlRequest]) -> Vec<Status> {
+    let mut core = common::calibration_with_store(dir);
+    let mut statuses = Vec::new();
+    for request in requests {
+        core.handle(Inbound::ControlAway(*request), 0.0, &mut |o| {
+            if let Outbound::Answered { request: r, status } = o {
+                assert_eq!(r, *request, "the answer names its request");
+                statuses.push(status);
+            }
+        });
+    }
+    core.close_store();
+    statuses
+}
+
+/// A setting changed while the user is away — parked in the store, not
+/// served — is written to their stored calibration and decides their fits
+/// when they come back; clearing it that way gives the choice back to the
+/// configuration. A user neither served nor stored is answered unknown,
+/// and nothing is stored for them.
+#[test]
+fn settings_changed_while_the_user_is_away_apply_on_their_return() {
+    let forced = not_automatic();
+    let p1 = Id::new("p1").unwrap();
+    let nobody = Id::new("nobody").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 30.0);
+    let second = simulate(dir.path(), "second.jsonl", Scenario::Meeting4, 22, 30.0);
+    let third = simulate(dir.path(), "third.jsonl", Scenario::Meeting4, 23, 30.0);
+    let (automatic, _) = session(dir.path(), &first, p1, &[]);
+    assert_ne!(automatic, forced.code());
+    let before = stored_user(dir.path(), "p1");
+
+    let statuses = away(dir.path(), &[forcing(p1, forced), forcing(nobody, forced)]);
+    assert_eq!(statuses, [Status::Ok, Status::UnknownUser]);
+    let changed = stored_user(dir.path(), "p1");
+    assert_eq!(
+        changed.settings.and_then(|s| s.model),
+        Some(StoredModelChoice::Fixed(model_kind_of(forced))),
+        "the force is stored with p1"
+    );
+    assert_eq!(
+        (
+            changed.generation,
+            &changed.samples,
+            &changed.labels,
+            &changed.fit
+        ),
+        (before.generation, &before.samples, &before.labels, &before.fit),
+        "and nothing else of p1 changed"
+    );
+    assert!(
+        Store::open_read_only(&dir.path().join("store.sqlite"))
+            .unwrap()
+            .load("nobody")
+            .unwrap()
+            .is_none(),
+        "nothing stored for an unknown user"
+    );
+
+    let (model, fits) = session(dir.path(), &second, p1, &[]);
+    assert!(fits > 0, "p1 was refitted on their return");
+    assert_eq!(model, forced.code(), "with the model forced while away");
+
+    let clear = ControlRequest {
+        user: p1,
+        ..ControlRequest::new(ControlOp::ClearSettings)
+    };
+    assert_eq!(away(dir.path(), &[clear]), [Status::Ok]);
+    assert_eq!(stored_settings(dir.path(), "p1"), None, "cleared in the store");
+    let (model, _) = session(dir.path(), &third, p1, &[]);
+    assert_ne!(model, forced.code(), "the automatic choice decides again");
+    assert_ne!(model, ModelCode::None.code());
+}
+
+/// Without a store, a user who left is kept in memory: a setting changed
+/// while they are away is applied there; a user never seen is unknown.
+#[test]
+fn without_a_store_settings_reach_users_kept_in_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 10.0);
+    let mut core =
+        gazecal_service::calib::Calibration::with_store(gazecal_service::ServiceConfig::default(), None);
+    let mut slot_of_p1 = None;
+    let p1 = Id::new("p1").unwrap();
+    common::feed_calibration(
+        &recording,
+        &mut core,
+        &mut |o| {
+            if let Outbound::Params { slot, params } = o {
+                if params.user == p1 {
+                    slot_of_p1 = Some(slot);
+                }
+            }
+        },
+        true,
+    );
+    let slot = slot_of_p1.expect("p1 was served");
+    core.handle(Inbound::Left { slot, user: p1 }, 10.0, &mut |_| {});
+    let mut statuses = Vec::new();
+    for user in [p1, Id::new("nobody").unwrap()] {
+        core.handle(
+            Inbound::ControlAway(forcing(user, ModelCode::Cst)),
+            10.0,
+            &mut |o| {
+                if let Outbound::Answered { status, .. } = o {
+                    statuses.push(status);
+                }
+            },
+        );
+    }
+    assert_eq!(statuses, [Status::Ok, Status::UnknownUser]);
+}
+
+/// The engine's model of a model code.
+fn model_kind_of(code: ModelCode) -> ModelKind {
+    match code {
+        ModelCode::LinGaze => ModelKind::LinGaze,
+        ModelCode::LinHeadGazeReg => ModelKind::LinHeadGazeReg,
+        other => panic!("not used here: {other:?}"),
+    }
 }

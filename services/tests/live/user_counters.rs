@@ -13,10 +13,16 @@ use gazecal_service::hot::{HotState, KnownParams};
 use gazecal_service::ServiceConfig;
 
 fn get(state: &mut HotState<'_>, user: Id) -> ControlResponse {
-    let answer = state.answer(&ControlRequest {
-        user,
-        ..ControlRequest::new(ControlOp::GetUser)
-    });
+    let answer = state
+        .answer(
+            &ControlRequest {
+                user,
+                ..ControlRequest::new(ControlOp::GetUser)
+            },
+            true,
+        )
+        .now()
+        .unwrap();
     assert_eq!(answer.status(), Ok(Status::Ok), "{user} is served");
     answer
 }
@@ -80,7 +86,10 @@ fn get_user_counts_each_users_frames_since_they_joined() {
     );
     let two = get(&mut state, p2);
     assert_eq!((two.received, refused(&two)), (3, vec![]), "p2 is counted apart");
-    let stats = state.answer(&ControlRequest::new(ControlOp::Stats));
+    let stats = state
+        .answer(&ControlRequest::new(ControlOp::Stats), true)
+        .now()
+        .unwrap();
     assert_eq!(
         stats.rejected(RejectReason::OverCapacity),
         1,
