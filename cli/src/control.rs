@@ -108,7 +108,7 @@ enum ControlCommand {
 }
 
 /// A model name or `auto` (the service's automatic choice, model code 0).
-fn parse_model(name: &str) -> Result<ModelCode, String> {
+pub(crate) fn parse_model(name: &str) -> Result<ModelCode, String> {
     if name == "auto" {
         return Ok(ModelCode::None);
     }
@@ -238,12 +238,7 @@ impl Session {
             status => {
                 let who = request.user.as_str().unwrap_or("");
                 let what = match &status {
-                    Ok(Status::UnknownUser)
-                        if matches!(
-                            op,
-                            ControlOp::ForceModel | ControlOp::SetRefitPolicy | ControlOp::ClearSettings
-                        ) =>
-                    {
+                    Ok(Status::UnknownUser) if op.is_setting() => {
                         format!("the service neither serves nor keeps a user {who:?}")
                     }
                     Ok(Status::UnknownUser) => format!("the service serves no user {who:?}"),

@@ -5,11 +5,16 @@
 //! the user (memory and store, in the order of its own writes, so a save
 //! already queued cannot bring the user back) and waits until the store
 //! shows it; with no service running it deletes from the file itself.
+//! `force`, `refit-policy` and `clear-settings` change a stored user's
+//! settings the same way: through a running service (which changes a user
+//! it does not serve in their stored calibration), else in the file.
 
 use anyhow::{bail, Context, Result};
 use gazecal_clients::control::ControlClient;
-use gazecal_ipc_types::{ControlOp, ControlRequest, Id, Status};
-use gazecal_service::store::{Store, UserSummary};
+use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode, Status};
+use gazecal_service::calib::stored_settings_after;
+use gazecal_service::persist::unix_ms_now;
+use gazecal_service::store::{Store, StoredUser, UserSummary};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -51,6 +56,36 @@ enum UsersCommand {
         /// The user's id.
         id: String,
     },
+    /// Fix a stored user's model, or give the choice back to the service (`auto`), for their
+    /// next visit and after: through the running service if there is one (it alone writes
+    /// the store while it runs; the user need not be served), else in the store file. Kept
+    /// until another `force`, `clear-settings` or `delete`.
+    Force {
+        /// The user's id.
+        id: String,
+        /// `cst`, `lin_gaze`, `lin_gaze_reg`, `lin_head_gaze`, `lin_head_gaze_reg` or `auto`.
+        #[arg(value_parser = crate::control::parse_model)]
+        model: ModelCode,
+    },
+    /// When to refit a stored user: after a number of new samples and/or seconds (both 0:
+    /// on every new sample); through the running service if any, else in the store file.
+    RefitPolicy {
+        /// The user's id.
+        id: String,
+        /// Refit after this many new samples (0: no count trigger).
+        #[arg(long, value_name = "N")]
+        every_samples: u32,
+        /// Refit after this many seconds (0: no time trigger).
+        #[arg(long, value_name = "S")]
+        every_seconds: f64,
+    },
+    /// Undo `force` and `refit-policy` for a stored user: their model choice and refit
+    /// policy follow the configuration again; their calibration is kept. Through the running
+    /// service if any, else in the store file.
+    ClearSettings {
+        /// The user's id.
+        id: String,
+    },
 }
 
 /// Runs `gazecal users …`.
@@ -64,7 +99,88 @@ pub fn run(args: &UsersArgs) -> Result<()> {
         UsersCommand::List { json } => list(&path, *json),
         UsersCommand::Export { id } => export(&path, id),
         UsersCommand::Delete { id } => delete(&path, &config.prefix, id),
+        UsersCommand::Force { id, model } => {
+            let request = ControlRequest {
+                model: model.code(),
+                ..ControlRequest::new(ControlOp::ForceModel)
+            };
+            let name = match model {
+                ModelCode::None => "auto",
+                m => m.name(),
+            };
+            change(
+                &path,
+                &config.prefix,
+                id,
+                request,
+                &format!("forced model {name} for"),
+            )
+        }
+        UsersCommand::RefitPolicy {
+            id,
+            every_samples,
+            every_seconds,
+        } => {
+            let request = ControlRequest {
+                refit_every_samples: *every_samples,
+                refit_every_seconds: *every_seconds,
+                ..ControlRequest::new(ControlOp::SetRefitPolicy)
+            };
+            change(&path, &config.prefix, id, request, "set the refit policy of")
+        }
+        UsersCommand::ClearSettings { id } => {
+            let request = ControlRequest::new(ControlOp::ClearSettings);
+            change(&path, &config.prefix, id, request, "cleared the settings of")
+        }
     }
+}
+
+/// Changes the settings of user `id` by `request` (its user filled in):
+/// through the service running under `prefix` if there is one — which
+/// alone writes the store while it runs, and changes a user it does not
+/// serve in their stored calibration — else in the store at `path`, by the
+/// service's own rule (`stored_settings_after`). `done` says what was done,
+/// for the report.
+fn change(path: &std::path::Path, prefix: &str, id: &str, request: ControlRequest, done: &str) -> Result<()> {
+    let user = Id::new(id).with_context(|| format!("user id {id:?}"))?;
+    let request = ControlRequest { user, ..request };
+    request.validate().context("invalid request")?;
+    if let Some(mut client) = ControlClient::connect(prefix)? {
+        let timeout = Duration::from_secs(5);
+        let response = client
+            .ask_while_busy(request, timeout)
+            .with_context(|| format!("asking the service {prefix:?} to change {id:?}"))?;
+        let message = response.message().unwrap_or("");
+        match response.status() {
+            Ok(Status::Ok) => {
+                println!("{done} {id:?} through the running service {prefix:?} ({message})");
+                return Ok(());
+            }
+            Ok(Status::UnknownUser) => {
+                bail!("the running service {prefix:?} neither serves nor keeps a user {id:?}")
+            }
+            Ok(Status::Busy) => bail!("the service stayed busy for {timeout:?} and changed nothing"),
+            status => bail!("the service refused to change {id:?}: {status:?} {message}"),
+        }
+    }
+    if !path.exists() {
+        bail!(
+            "no service {prefix:?} is running and there is no store at {}",
+            path.display()
+        );
+    }
+    let mut store = Store::open(path, 0o600)?;
+    let Some(stored) = store.load(id)? else {
+        bail!("no user {id:?} in {}", path.display());
+    };
+    let changed = StoredUser {
+        settings: stored_settings_after(stored.settings, &request),
+        updated_unix_ms: unix_ms_now(),
+        ..stored
+    };
+    store.save([&changed])?;
+    println!("{done} {id:?} in {} (no service was running)", path.display());
+    Ok(())
 }
 
 fn open(path: &std::path::Path) -> Result<Store> {

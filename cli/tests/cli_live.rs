@@ -91,10 +91,18 @@ fn a_short_live_demo_runs_to_completion_with_a_summary() {
 
 /// `gazecal serve --no-store --prefix prefix` with `args`, once its last service (the params
 /// event) exists.
+/// `gazecal serve` under `prefix`, with `args` (without a store unless they
+/// name one), once it is up.
 fn serve(prefix: &str, args: &[&str]) -> Guard {
+    let store = if args.contains(&"--store") {
+        &[][..]
+    } else {
+        &["--no-store"][..]
+    };
     let mut service = Guard(
         Command::new(BIN)
-            .args(["--log", "warn", "serve", "--no-store", "--prefix", prefix])
+            .args(["--log", "warn", "serve", "--prefix", prefix])
+            .args(store)
             .args(args)
             .spawn()
             .unwrap(),
@@ -283,6 +291,145 @@ fn watch_shows_the_services_refusals_by_reason() {
 }
 
 /// `gazecal control …` against `prefix`: exit status, stdout, stderr.
+/// `gazecal users --store STORE --prefix PREFIX ARGS…`: status, stdout, stderr.
+fn users(store: &Path, prefix: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
+    let out = Command::new(BIN)
+        .args(["--log", "warn", "users", "--prefix", prefix, "--store"])
+        .arg(store)
+        .args(args)
+        .output()
+        .unwrap();
+    let text = |b: Vec<u8>| String::from_utf8(b).unwrap();
+    (out.status, text(out.stdout), text(out.stderr))
+}
+
+/// `gazecal users … ARGS` that must succeed, its stdout parsed as JSON.
+fn users_json(store: &Path, prefix: &str, args: &[&str]) -> serde_json::Value {
+    let (status, stdout, stderr) = users(store, prefix, args);
+    assert!(status.success(), "users {args:?}: {stderr}");
+    serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("users {args:?}: {e}: {stdout}"))
+}
+
+/// `gazecal users` on what a session stored, with no service running and
+/// with one: `list` and `export` read it; `force`, `refit-policy` and
+/// `clear-settings` change a stored user's settings in the file while no
+/// service runs, and through the service while one does (the user not
+/// served: it changes their stored calibration); `delete` forgets a user;
+/// a user not stored is refused and nothing else changes.
+#[test]
+fn users_reads_and_changes_the_store_with_or_without_a_service() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("m.jsonl");
+    let status = Command::new(BIN)
+        .args([
+            "--log",
+            "warn",
+            "simulate",
+            "--scenario",
+            "meeting4",
+            "--duration",
+            "20",
+            "-o",
+        ])
+        .arg(&recording)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let store = dir.path().join("store.sqlite");
+    let prefix = unique_prefix("users");
+    let mut service = serve(&prefix, &["--store", store.to_str().unwrap()]);
+    let status = Command::new(BIN)
+        .args(["--log", "warn", "replay"])
+        .arg(&recording)
+        .args(["--speed", "0", "--prefix", &prefix])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    // Every user with samples is written at the service's next flush.
+    let ids = |list: &serde_json::Value| -> Vec<String> {
+        let users = list["users"].as_array().unwrap();
+        users
+            .iter()
+            .map(|u| u["id"].as_str().unwrap().to_owned())
+            .collect()
+    };
+    let started = Instant::now();
+    while ids(&users_json(&store, &prefix, &["list", "--json"])) != ["p1", "p2", "p3", "p4"] {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the session was not stored"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(service.interrupt_and_wait().success());
+    let export = |id: &str| users_json(&store, &prefix, &["export", id]);
+    let before = export("p1");
+    assert!(before["settings"].is_null(), "{}", before["settings"]);
+
+    // No service: the file itself.
+    let (status, stdout, stderr) = users(&store, &prefix, &["force", "p1", "lin_gaze"]);
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("no service was running"), "{stdout}");
+    let (status, _, stderr) = users(
+        &store,
+        &prefix,
+        &[
+            "refit-policy",
+            "p2",
+            "--every-samples",
+            "5",
+            "--every-seconds",
+            "0",
+        ],
+    );
+    assert!(status.success(), "{stderr}");
+    let p1 = export("p1");
+    assert_eq!(
+        p1["settings"],
+        serde_json::json!({"model": {"fixed": "lin_gaze"}, "refit": null})
+    );
+    assert_eq!(
+        (&p1["samples"], &p1["fit"], &p1["generation"]),
+        (&before["samples"], &before["fit"], &before["generation"]),
+        "only the settings changed"
+    );
+    assert_eq!(
+        export("p2")["settings"],
+        serde_json::json!({"model": null, "refit": {"every_samples": 5, "every_seconds": null}})
+    );
+    let (status, _, stderr) = users(&store, &prefix, &["force", "nobody", "cst"]);
+    assert!(!status.success());
+    assert!(stderr.contains("no user \"nobody\""), "{stderr}");
+
+    // A service runs (and serves nobody): through it.
+    let mut service = serve(&prefix, &["--store", store.to_str().unwrap()]);
+    let (status, stdout, stderr) = users(&store, &prefix, &["clear-settings", "p1"]);
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("through the running service"), "{stdout}");
+    let (status, _, stderr) = users(&store, &prefix, &["force", "p3", "cst"]);
+    assert!(status.success(), "{stderr}");
+    let (status, _, stderr) = users(&store, &prefix, &["force", "nobody", "cst"]);
+    assert!(!status.success());
+    assert!(
+        stderr.contains("neither serves nor keeps a user \"nobody\""),
+        "{stderr}"
+    );
+    let (status, _, stderr) = users(&store, &prefix, &["delete", "p4"]);
+    assert!(status.success(), "{stderr}");
+    assert!(service.interrupt_and_wait().success());
+
+    assert!(export("p1")["settings"].is_null(), "cleared");
+    assert_eq!(
+        export("p3")["settings"]["model"],
+        serde_json::json!({"fixed": "cst"})
+    );
+    assert_eq!(export("p2")["settings"]["refit"]["every_samples"], 5, "untouched");
+    assert_eq!(
+        ids(&users_json(&store, &prefix, &["list", "--json"])),
+        ["p1", "p2", "p3"]
+    );
+}
+
 fn control(prefix: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
     let out = Command::new(BIN)
         .args(["--log", "warn", "control", "--prefix", prefix])

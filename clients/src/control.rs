@@ -16,7 +16,9 @@ type Pending = PendingResponse<ipc::Service, ControlRequest, (), ControlResponse
 
 /// How long [`ControlClient::ask`] waits for an answer before it sends a copy of the request
 /// (the same `request_id`): long enough for a busy service to answer (the service answers between rounds
-/// of frames, within milliseconds), short against the seconds a caller waits.
+/// of frames, within milliseconds; a setting for a user it does not serve waits for its
+/// calibration thread, which may take longer during a refit: the copy then takes the first's
+/// place and gets the answer), short against the seconds a caller waits.
 pub const RESEND_AFTER: Duration = Duration::from_millis(200);
 
 /// A request id no other client of the deployment is likely to use: random (the standard

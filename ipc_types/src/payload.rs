@@ -288,6 +288,16 @@ impl ControlOp {
             ControlOp::ResetUser | ControlOp::DeleteUser => false,
         }
     }
+
+    /// Whether the op changes a user's settings (`ForceModel`, `SetRefitPolicy`,
+    /// `ClearSettings`): kept with their calibration, and done also for a user the service
+    /// does not serve now, on their calibration kept in memory or in its store.
+    pub const fn is_setting(self) -> bool {
+        matches!(
+            self,
+            ControlOp::ForceModel | ControlOp::SetRefitPolicy | ControlOp::ClearSettings
+        )
+    }
 }
 
 codes! {
@@ -357,8 +367,9 @@ codes! {
         UnknownUser = 1,
         /// The request failed validation (the message says why).
         InvalidRequest = 2,
-        /// The service could not do it now (its calibration thread's queue was full) and
-        /// changed nothing; ask again.
+        /// The service could not do it now and changed nothing; ask again. (Its calibration
+        /// thread's queue was full, its store's writer was behind, or too many requests for
+        /// users not served waited for their answers.)
         Busy = 3,
         /// The service failed; the message says why.
         Internal = 4,

@@ -284,6 +284,9 @@ impl Calibration {
     fn left(&mut self, name: &str) {
         self.slots.remove(name);
         self.deferred.retain(|r| r.user.as_str() != Ok(name));
+        // Read from the store for frames that never aligned: the store has
+        // the same (nothing changes a staged calibration).
+        self.staged.remove(name);
         self.park(name);
         self.adapter.release_user(name);
     }
@@ -345,6 +348,14 @@ impl Calibration {
                 }
             }
         }
+    }
+
+    /// The settings the control API gave `name`, if their calibration is in
+    /// memory (served, or away and kept there): what their fits follow
+    /// over the configuration.
+    pub fn settings_in_memory(&self, name: &str) -> Option<StoredSettings> {
+        let index = self.adapter.user(name)?;
+        self.users.get(index)?.as_ref().map(|cal| cal.settings)
     }
 
     /// The calibration of `name` in memory, if any.
@@ -609,6 +620,12 @@ impl Calibration {
             self.control(request, out);
             return Status::Ok;
         }
+        if self.adapter.user(name).is_none() {
+            // Read from the store for a join whose frames never aligned
+            // (the user left first): the store has the same, and is where
+            // the change must go (a staged calibration is never saved).
+            self.staged.remove(name);
+        }
         let online = self.config.online;
         if let Some(cal) = self.calibration_of_mut(name) {
             change_settings(&mut cal.settings, request, op);
@@ -630,10 +647,8 @@ impl Calibration {
                 return Status::Internal;
             }
         };
-        let mut settings = stored.settings.unwrap_or(NO_SETTINGS);
-        change_settings(&mut settings, request, op);
         let changed = StoredUser {
-            settings: (settings != NO_SETTINGS).then_some(settings),
+            settings: stored_settings_after(stored.settings, request),
             updated_unix_ms: unix_ms_now(),
             ..StoredUser::clone(&stored)
         };
@@ -718,6 +733,21 @@ fn change_settings(settings: &mut StoredSettings, request: &ControlRequest, op: 
         ControlOp::ClearSettings => *settings = NO_SETTINGS,
         _ => {}
     }
+}
+
+/// A stored user's settings after a settings request (`None`: nothing set,
+/// the configuration decides): the rule of [`change_settings`], for a user
+/// changed in the store — by this thread, or by `gazecal users` while no
+/// service runs.
+pub fn stored_settings_after(
+    stored: Option<StoredSettings>,
+    request: &ControlRequest,
+) -> Option<StoredSettings> {
+    let mut settings = stored.unwrap_or(NO_SETTINGS);
+    if let Ok(op) = request.op() {
+        change_settings(&mut settings, request, op);
+    }
+    (settings != NO_SETTINGS).then_some(settings)
 }
 
 /// The stored form of a user's calibration.

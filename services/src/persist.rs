@@ -57,8 +57,10 @@ pub struct Persistence {
     committed: Arc<AtomicU64>,
     stats: Arc<PersistStats>,
     next_seq: u64,
-    /// Parked users whose batch is not committed yet.
-    in_flight: HashMap<String, (u64, Arc<StoredUser>)>,
+    /// Users written (parked, or changed in the store) or deleted whose
+    /// command is not committed yet: the state being written, `None` for a
+    /// deletion (so that a read meanwhile does not find the old row).
+    in_flight: HashMap<String, (u64, Option<Arc<StoredUser>>)>,
     flush_interval_s: f64,
     last_flush: f64,
 }
@@ -135,30 +137,34 @@ impl Persistence {
         self.send(|seq| Command::Save(seq, users)).is_some()
     }
 
-    /// Queues a leaving user's state and keeps it until committed; false
-    /// when the writer is backed up (the caller keeps the user in memory).
+    /// Queues a user's state — a leaving user's, or a stored one changed by
+    /// the control API — and keeps it until committed; false when the
+    /// writer is backed up (nothing sent: the caller keeps the user in
+    /// memory, or tells the client to retry).
     pub fn park(&mut self, user: StoredUser) -> bool {
         let user = Arc::new(user);
         let id = user.id.clone();
         match self.send(|seq| Command::Save(seq, vec![Arc::clone(&user)])) {
             Some(seq) => {
-                self.in_flight.insert(id, (seq, user));
+                self.in_flight.insert(id, (seq, Some(user)));
                 true
             }
             None => false,
         }
     }
 
-    /// Queues the deletion of a user.
+    /// Queues the deletion of a user; until it is committed, [`load`]
+    /// finds nobody (not the row the store still has).
+    ///
+    /// [`load`]: Persistence::load
     pub fn delete(&mut self, id: &str) {
-        self.in_flight.remove(id);
-        let id = id.to_owned();
         // A deletion must not be dropped: wait for room if need be (rare,
         // and only on the calibration thread).
         let seq = self.next_seq;
         self.next_seq += 1;
+        self.in_flight.insert(id.to_owned(), (seq, None));
         if let Some(tx) = &self.writer {
-            if tx.send(Command::Delete(seq, id)).is_err() {
+            if tx.send(Command::Delete(seq, id.to_owned())).is_err() {
                 tracing::error!("the store's writer thread is gone; a deletion was not written");
             }
         }
@@ -185,7 +191,7 @@ impl Persistence {
         let committed = self.committed.load(Ordering::Acquire);
         self.in_flight.retain(|_, (seq, _)| *seq > committed);
         if let Some((_, user)) = self.in_flight.get(id) {
-            return Ok(Some(Arc::clone(user)));
+            return Ok(user.clone());
         }
         Ok(self.reader.load(id)?.map(Arc::new))
     }

@@ -32,6 +32,11 @@ impl<H> Awaiting<H> {
         self.waiting.len() < WAITING
     }
 
+    /// Drops the handles `keep` refuses (whose client stopped listening).
+    pub fn retain(&mut self, mut keep: impl FnMut(&H) -> bool) {
+        self.waiting.retain(|(_, handle)| keep(handle));
+    }
+
     /// Whether an earlier copy of `request` (same non-zero `request_id`,
     /// op and user) waits: then `request` is kept with it, not done again.
     pub fn has_copy_of(&self, request: &ControlRequest) -> bool {
@@ -113,6 +118,18 @@ mod tests {
         assert_eq!(awaiting.answered(&request(0, "p1")), Some(1));
         assert_eq!(awaiting.answered(&request(0, "p1")), Some(2));
         assert_eq!(awaiting.answered(&request(0, "p1")), None);
+    }
+
+    #[test]
+    fn handles_whose_client_stopped_listening_are_dropped() {
+        let mut awaiting = Awaiting::new();
+        for (id, live) in [(1, true), (2, false), (3, true)] {
+            awaiting.keep(&request(id, "p1"), (id, live)).unwrap();
+        }
+        awaiting.retain(|(_, live)| *live);
+        assert_eq!(awaiting.answered(&request(2, "p1")), None);
+        assert_eq!(awaiting.answered(&request(1, "p1")), Some((1, true)));
+        assert_eq!(awaiting.answered(&request(3, "p1")), Some((3, true)));
     }
 
     #[test]

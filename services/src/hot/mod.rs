@@ -32,7 +32,7 @@ pub use state::{away_answer, Answer, ContextSample, HotState, Installed};
 
 use crate::config::{ServiceConfig, Serving, WakePolicy, DEFAULT_SPIN_US};
 use crate::doorbell::Doorbell;
-use crate::guard::Rejects;
+use crate::guard::{Rejects, WarnEvery};
 use crate::messages::{Inbound, Outbound};
 use crate::registry::UserKey;
 use anyhow::Context;
@@ -260,6 +260,7 @@ pub fn run(
     let mut actions = [ActionEvent::ZEROED; BATCH];
     // Control requests waiting for the calibration thread's answer.
     let mut awaiting: Awaiting<ControlHandle> = Awaiting::new();
+    let mut control_errors = WarnEvery::new(1.0);
     tracing::info!(prefix = config.prefix, capacity = config.capacity, "serving");
 
     while !stop.load(Ordering::Relaxed) {
@@ -358,11 +359,24 @@ pub fn run(
 
         let mut requests = 0;
         while requests < limit {
-            let Some(active) = ports.control.receive().context("control")? else {
-                break;
+            // A client's misuse (say, more requests at once than iceoryx2
+            // lets the server hold for it) must not stop the serving: the
+            // rest waits for the next round.
+            let active = match ports.control.receive() {
+                Ok(Some(active)) => active,
+                Ok(None) => break,
+                Err(e) => {
+                    if control_errors.note(now_ns).is_some() {
+                        tracing::warn!("cannot receive a control request: {e:?}");
+                    }
+                    break;
+                }
             };
             requests += 1;
             let request = *active;
+            // Handles whose client stopped listening (resent, or gave up)
+            // go first: each holds one of its client's request buffers.
+            awaiting.retain(|handle| handle.is_connected());
             if awaiting.has_copy_of(&request) {
                 // Asked again while the calibration thread has not answered:
                 // the answer goes to this copy, and nothing is done twice.
@@ -370,7 +384,11 @@ pub fn run(
                 continue;
             }
             match state.answer(&request, awaiting.has_room()) {
-                Answer::Now(response) => active.send_copy(response).context("control response")?,
+                Answer::Now(response) => {
+                    if let Err(e) = active.send_copy(response) {
+                        tracing::debug!(user = %request.user, "a control answer found no client: {e:?}");
+                    }
+                }
                 Answer::Later => {
                     if awaiting.keep(&request, active).is_err() {
                         // Not reached: `answer` was told whether there is room.
@@ -387,6 +405,10 @@ pub fn run(
         if last_housekeeping.elapsed() >= Duration::from_millis(100) {
             last_housekeeping = Instant::now();
             state.expire_idle(now);
+            // An answer the calibration thread could not send (its ring was
+            // full) leaves a handle nobody answers: freed once its client
+            // gives up.
+            awaiting.retain(|handle| handle.is_connected());
             // Late subscribers receive the parameter history on this call,
             // and new consumers of corrected gaze get connected.
             ports.params.update_connections().context("params connections")?;

@@ -535,11 +535,7 @@ impl<'a> HotState<'a> {
     /// [`Answer::Later`] (or `Busy`) for a valid settings request of a named
     /// user not served; `None` for any other request.
     fn answer_away(&mut self, request: &ControlRequest, can_wait: bool) -> Option<Answer> {
-        let op = request.op().ok()?;
-        let settings = matches!(
-            op,
-            ControlOp::ForceModel | ControlOp::SetRefitPolicy | ControlOp::ClearSettings
-        );
+        let settings = request.op().ok()?.is_setting();
         let named = request.user.as_str().is_ok_and(|name| !name.is_empty());
         if !settings
             || !named

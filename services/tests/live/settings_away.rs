@@ -97,27 +97,37 @@ fn a_setting_for_a_user_away_is_stored_and_answered_after_the_lookup() {
     };
     let answer = control.ask(policy, TIMEOUT).unwrap();
     assert_eq!(answer.status(), Ok(Status::Ok), "{:?}", answer.message());
+
+    let expected_p2 = Some(StoredSettings {
+        model: Some(StoredModelChoice::Fixed(ModelKind::LinGaze)),
+        refit: None,
+    });
+    let expected_p1 = Some(StoredSettings {
+        model: None,
+        refit: Some(StoredRefit {
+            every_samples: Some(5),
+            every_seconds: None,
+        }),
+    });
+    // In the store while the service runs (not only by its final save):
+    // written by the writer thread right after the change.
+    let reader = Store::open_read_only(&store).unwrap();
+    let settings = |user: &str| reader.load(user).unwrap().expect("stored").settings;
+    let started = Instant::now();
+    while (settings("p1"), settings("p2")) != (expected_p1, expected_p2) {
+        assert!(
+            started.elapsed() < TIMEOUT,
+            "not in the store while serving: {:?}",
+            (settings("p1"), settings("p2"))
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
     assert!(service.stop().success());
 
     let store = Store::open_read_only(&store).unwrap();
     let settings = |user: &str| store.load(user).unwrap().expect("stored").settings;
-    assert_eq!(
-        settings("p2"),
-        Some(StoredSettings {
-            model: Some(StoredModelChoice::Fixed(ModelKind::LinGaze)),
-            refit: None,
-        })
-    );
-    assert_eq!(
-        settings("p1"),
-        Some(StoredSettings {
-            model: None,
-            refit: Some(StoredRefit {
-                every_samples: Some(5),
-                every_seconds: None,
-            }),
-        })
-    );
+    assert_eq!(settings("p2"), expected_p2);
+    assert_eq!(settings("p1"), expected_p1);
     assert_eq!(settings("p3"), None, "nobody else's settings changed");
     assert!(store.load("nobody").unwrap().is_none());
 }

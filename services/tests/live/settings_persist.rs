@@ -368,6 +368,43 @@ fn without_a_store_settings_reach_users_kept_in_memory() {
         );
     }
     assert_eq!(statuses, [Status::Ok, Status::UnknownUser]);
+    assert_eq!(
+        core.settings_in_memory("p1").and_then(|s| s.model),
+        Some(StoredModelChoice::Fixed(ModelKind::Cst)),
+        "the force reached p1's calibration in memory"
+    );
+}
+
+/// A user deleted a moment before a setting for them arrives — the delete
+/// not yet committed, the store still holding their row — is unknown to
+/// the setting, which does not bring them back.
+#[test]
+fn a_setting_after_a_delete_does_not_bring_the_user_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 20.0);
+    let p1 = Id::new("p1").unwrap();
+    session(dir.path(), &first, p1, &[]);
+    let mut core = common::calibration_with_store(dir.path());
+    let delete = ControlRequest {
+        user: p1,
+        ..ControlRequest::new(ControlOp::DeleteUser)
+    };
+    let mut statuses = Vec::new();
+    for message in [
+        Inbound::Control(delete),
+        Inbound::ControlAway(forcing(p1, ModelCode::Cst)),
+    ] {
+        core.handle(message, 0.0, &mut |o| {
+            if let Outbound::Answered { status, .. } = o {
+                statuses.push(status);
+            }
+        });
+    }
+    core.close_store();
+    assert_eq!(statuses, [Status::UnknownUser]);
+    let store = Store::open_read_only(&dir.path().join("store.sqlite")).unwrap();
+    assert!(store.load("p1").unwrap().is_none(), "p1 stays deleted");
+    assert!(store.load("p2").unwrap().is_some(), "the others are kept");
 }
 
 /// The engine's model of a model code.
