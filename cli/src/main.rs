@@ -114,14 +114,17 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Convert idiap-txt files (one subject each) into one session recording.
     Convert(convert::ConvertArgs),
-    /// The calibration store: list, export or delete stored users.
+    /// The calibration store: list, export, delete stored users, or change their settings.
     ///
     /// Works on the store of a running or a stopped service (`--store`, or
     /// the path `gazecal serve` uses for the same `--config`/`--prefix`).
     /// `list [--json]`: id, model, sample count and last update of everyone;
     /// `export ID`: one user's whole calibration as JSON; `delete ID`: the
     /// running service forgets them (memory and store), or, with no service
-    /// running, they are removed from the file.
+    /// running, they are removed from the file; `force ID MODEL`,
+    /// `refit-policy ID …`, `clear-settings ID`: the model choice and refit
+    /// policy of a stored user, set through the running service (served or
+    /// not) or, with no service running, in the file.
     Users(users::UsersArgs),
     /// The control API of a running service: served users, counters, resets, models.
     ///

@@ -6,12 +6,13 @@
 //! already queued cannot bring the user back) and waits until the store
 //! shows it; with no service running it deletes from the file itself.
 //! `force`, `refit-policy` and `clear-settings` change a stored user's
-//! settings the same way: through a running service (which changes a user
-//! it does not serve in their stored calibration), else in the file.
+//! settings through a running service (which changes a user it does not
+//! serve in their stored calibration, and answers once it has), else in
+//! the file.
 
 use anyhow::{bail, Context, Result};
 use gazecal_clients::control::ControlClient;
-use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode, Status};
+use gazecal_ipc_types::{ControlOp, ControlRequest, ControlResponse, Id, ModelCode, Status};
 use gazecal_service::calib::stored_settings_after;
 use gazecal_service::persist::unix_ms_now;
 use gazecal_service::store::{Store, StoredUser, UserSummary};
@@ -135,6 +136,30 @@ pub fn run(args: &UsersArgs) -> Result<()> {
     }
 }
 
+/// Asks the service running under `prefix`, if there is one, to `verb` the
+/// user of `request`: its answer if it did (`None`: no service runs), an
+/// error naming the reason if it did not.
+fn ask_running_service(prefix: &str, request: ControlRequest, verb: &str) -> Result<Option<ControlResponse>> {
+    let Some(mut client) = ControlClient::connect(prefix)? else {
+        return Ok(None);
+    };
+    let id = request.user.as_str().unwrap_or("");
+    let timeout = Duration::from_secs(5);
+    let response = client
+        .ask_while_busy(request, timeout)
+        .with_context(|| format!("asking the service {prefix:?} to {verb} {id:?}"))?;
+    let message = response.message().unwrap_or("");
+    match response.status() {
+        Ok(Status::Ok) => Ok(Some(response)),
+        Ok(Status::Busy) => bail!("the service {prefix:?} stayed busy for {timeout:?}; nothing changed"),
+        Ok(Status::UnknownUser) => {
+            bail!("the running service {prefix:?} neither serves nor keeps a user {id:?}")
+        }
+        Ok(status) => bail!("the service {prefix:?} refused to {verb} {id:?}: {status:?} ({message})"),
+        Err(e) => bail!("the service {prefix:?} answered with an unknown status: {e}"),
+    }
+}
+
 /// Changes the settings of user `id` by `request` (its user filled in):
 /// through the service running under `prefix` if there is one — which
 /// alone writes the store while it runs, and changes a user it does not
@@ -145,23 +170,10 @@ fn change(path: &std::path::Path, prefix: &str, id: &str, request: ControlReques
     let user = Id::new(id).with_context(|| format!("user id {id:?}"))?;
     let request = ControlRequest { user, ..request };
     request.validate().context("invalid request")?;
-    if let Some(mut client) = ControlClient::connect(prefix)? {
-        let timeout = Duration::from_secs(5);
-        let response = client
-            .ask_while_busy(request, timeout)
-            .with_context(|| format!("asking the service {prefix:?} to change {id:?}"))?;
+    if let Some(response) = ask_running_service(prefix, request, "change")? {
         let message = response.message().unwrap_or("");
-        match response.status() {
-            Ok(Status::Ok) => {
-                println!("{done} {id:?} through the running service {prefix:?} ({message})");
-                return Ok(());
-            }
-            Ok(Status::UnknownUser) => {
-                bail!("the running service {prefix:?} neither serves nor keeps a user {id:?}")
-            }
-            Ok(Status::Busy) => bail!("the service stayed busy for {timeout:?} and changed nothing"),
-            status => bail!("the service refused to change {id:?}: {status:?} {message}"),
-        }
+        println!("{done} {id:?} through the running service {prefix:?} ({message})");
+        return Ok(());
     }
     if !path.exists() {
         bail!(
@@ -251,24 +263,12 @@ fn delete(path: &std::path::Path, prefix: &str, id: &str) -> Result<()> {
     let stored = |path: &std::path::Path| -> Result<bool> {
         Ok(path.exists() && Store::open_read_only(path)?.load(id)?.is_some())
     };
-    if let Some(mut client) = ControlClient::connect(prefix)? {
-        let was_stored = stored(path)?;
-        let request = ControlRequest {
-            user,
-            ..ControlRequest::new(ControlOp::DeleteUser)
-        };
-        let timeout = Duration::from_secs(5);
-        let response = client
-            .ask_while_busy(request, timeout)
-            .with_context(|| format!("asking the service {prefix:?} to delete {id:?}"))?;
-        match response.status() {
-            Ok(Status::Ok) => {}
-            Ok(Status::Busy) => bail!("the service stayed busy for {timeout:?} and deleted nothing"),
-            status => bail!(
-                "the service refused to delete {id:?}: {status:?} {}",
-                response.message().unwrap_or("")
-            ),
-        }
+    let was_stored = stored(path)?;
+    let request = ControlRequest {
+        user,
+        ..ControlRequest::new(ControlOp::DeleteUser)
+    };
+    if ask_running_service(prefix, request, "delete")?.is_some() {
         let started = Instant::now();
         while stored(path)? {
             if started.elapsed() > Duration::from_secs(10) {

@@ -89,10 +89,8 @@ fn a_short_live_demo_runs_to_completion_with_a_summary() {
     }
 }
 
-/// `gazecal serve --no-store --prefix prefix` with `args`, once its last service (the params
-/// event) exists.
-/// `gazecal serve` under `prefix`, with `args` (without a store unless they
-/// name one), once it is up.
+/// `gazecal serve --prefix prefix` with `args` (and `--no-store` unless they name a store),
+/// once its last service (the params event) exists.
 fn serve(prefix: &str, args: &[&str]) -> Guard {
     let store = if args.contains(&"--store") {
         &[][..]
@@ -290,7 +288,6 @@ fn watch_shows_the_services_refusals_by_reason() {
     assert!(service.interrupt_and_wait().success(), "serve exits 0 on SIGINT");
 }
 
-/// `gazecal control …` against `prefix`: exit status, stdout, stderr.
 /// `gazecal users --store STORE --prefix PREFIX ARGS…`: status, stdout, stderr.
 fn users(store: &Path, prefix: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
     let out = Command::new(BIN)
@@ -310,12 +307,12 @@ fn users_json(store: &Path, prefix: &str, args: &[&str]) -> serde_json::Value {
     serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("users {args:?}: {e}: {stdout}"))
 }
 
-/// `gazecal users` on what a session stored, with no service running and
-/// with one: `list` and `export` read it; `force`, `refit-policy` and
+/// `gazecal users` on what a session stored: `list` (also while the
+/// service runs) and `export` read it; `force`, `refit-policy` and
 /// `clear-settings` change a stored user's settings in the file while no
 /// service runs, and through the service while one does (the user not
 /// served: it changes their stored calibration); `delete` forgets a user;
-/// a user not stored is refused and nothing else changes.
+/// a user not stored is refused and nothing changes.
 #[test]
 fn users_reads_and_changes_the_store_with_or_without_a_service() {
     let dir = tempfile::tempdir().unwrap();
@@ -400,14 +397,16 @@ fn users_reads_and_changes_the_store_with_or_without_a_service() {
     let (status, _, stderr) = users(&store, &prefix, &["force", "nobody", "cst"]);
     assert!(!status.success());
     assert!(stderr.contains("no user \"nobody\""), "{stderr}");
+    assert_eq!(export("p1"), p1, "a refused change changes nothing");
 
     // A service runs (and serves nobody): through it.
     let mut service = serve(&prefix, &["--store", store.to_str().unwrap()]);
     let (status, stdout, stderr) = users(&store, &prefix, &["clear-settings", "p1"]);
     assert!(status.success(), "{stderr}");
     assert!(stdout.contains("through the running service"), "{stdout}");
-    let (status, _, stderr) = users(&store, &prefix, &["force", "p3", "cst"]);
+    let (status, stdout, stderr) = users(&store, &prefix, &["force", "p3", "cst"]);
     assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("through the running service"), "{stdout}");
     let (status, _, stderr) = users(&store, &prefix, &["force", "nobody", "cst"]);
     assert!(!status.success());
     assert!(
@@ -430,6 +429,7 @@ fn users_reads_and_changes_the_store_with_or_without_a_service() {
     );
 }
 
+/// `gazecal control …` against `prefix`: exit status, stdout, stderr.
 fn control(prefix: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
     let out = Command::new(BIN)
         .args(["--log", "warn", "control", "--prefix", prefix])

@@ -366,22 +366,22 @@ pub fn run(
                 Ok(Some(active)) => active,
                 Ok(None) => break,
                 Err(e) => {
-                    if control_errors.note(now_ns).is_some() {
-                        tracing::warn!("cannot receive a control request: {e:?}");
+                    if let Some(errors) = control_errors.note(now_ns) {
+                        tracing::warn!(errors, "cannot receive a control request: {e:?}");
                     }
                     break;
                 }
             };
             requests += 1;
             let request = *active;
-            // Handles whose client stopped listening (resent, or gave up)
-            // go first: each holds one of its client's request buffers.
-            awaiting.retain(|handle| handle.is_connected());
             if awaiting.has_copy_of(&request) {
                 // Asked again while the calibration thread has not answered:
                 // the answer goes to this copy, and nothing is done twice.
-                let _ = awaiting.keep(&request, active);
+                let _ = awaiting.keep(&request, active, now_ns);
                 continue;
+            }
+            if !awaiting.has_room() {
+                awaiting.release(|handle| handle.is_connected(), now_ns);
             }
             match state.answer(&request, awaiting.has_room()) {
                 Answer::Now(response) => {
@@ -390,7 +390,7 @@ pub fn run(
                     }
                 }
                 Answer::Later => {
-                    if awaiting.keep(&request, active).is_err() {
+                    if awaiting.keep(&request, active, now_ns).is_err() {
                         // Not reached: `answer` was told whether there is room.
                         tracing::warn!(user = %request.user, "a control request could not wait for its answer");
                     }
@@ -405,10 +405,10 @@ pub fn run(
         if last_housekeeping.elapsed() >= Duration::from_millis(100) {
             last_housekeeping = Instant::now();
             state.expire_idle(now);
-            // An answer the calibration thread could not send (its ring was
-            // full) leaves a handle nobody answers: freed once its client
-            // gives up.
-            awaiting.retain(|handle| handle.is_connected());
+            // Handles whose client stopped listening (it resent, or gave
+            // up) are freed, and a request whose answer was lost (the
+            // calibration thread's ring was full) is forgotten in time.
+            awaiting.release(|handle| handle.is_connected(), now_ns);
             // Late subscribers receive the parameter history on this call,
             // and new consumers of corrected gaze get connected.
             ports.params.update_connections().context("params connections")?;

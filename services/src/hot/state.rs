@@ -660,7 +660,7 @@ impl<'a> HotState<'a> {
 pub fn away_answer(request: &ControlRequest, status: Status) -> ControlResponse {
     let mut r = ControlResponse::reply(request, status);
     r.set_message(match status {
-        Status::Ok => "not served now: applied to their kept calibration, for their return",
+        Status::Ok => "not served now: applied to their calibration kept for their return",
         Status::UnknownUser => "neither served nor kept (in memory or the store)",
         Status::Busy => "the store's writer is behind: nothing changed; retry",
         _ => "their stored calibration could not be read: nothing changed (see the service's log)",

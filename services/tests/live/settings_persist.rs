@@ -377,9 +377,11 @@ fn without_a_store_settings_reach_users_kept_in_memory() {
 
 /// A user deleted a moment before a setting for them arrives — the delete
 /// not yet committed, the store still holding their row — is unknown to
-/// the setting, which does not bring them back.
+/// the setting, which does not bring their calibration back. A user this
+/// run has seen is kept cold in memory by the delete: the setting applies
+/// to that cold state, stored without a sample.
 #[test]
-fn a_setting_after_a_delete_does_not_bring_the_user_back() {
+fn a_setting_after_a_delete_does_not_bring_back_the_deleted_calibration() {
     let dir = tempfile::tempdir().unwrap();
     let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 20.0);
     let p1 = Id::new("p1").unwrap();
@@ -405,6 +407,46 @@ fn a_setting_after_a_delete_does_not_bring_the_user_back() {
     let store = Store::open_read_only(&dir.path().join("store.sqlite")).unwrap();
     assert!(store.load("p1").unwrap().is_none(), "p1 stays deleted");
     assert!(store.load("p2").unwrap().is_some(), "the others are kept");
+
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 20.0);
+    let mut core = common::calibration_with_store(dir.path());
+    let mut slot_of_p1 = None;
+    let mut generation = 0;
+    let mut out = |o: Outbound| {
+        if let Outbound::Params { slot, params } = o {
+            if params.user == p1 {
+                slot_of_p1 = Some(slot);
+                generation = params.generation;
+            }
+        }
+    };
+    common::feed_calibration(&first, &mut core, &mut out, true);
+    assert!(generation > 0, "p1 was fitted");
+    let slot = slot_of_p1.unwrap();
+    let mut statuses = Vec::new();
+    for message in [
+        Inbound::Left { slot, user: p1 },
+        Inbound::Control(delete),
+        Inbound::ControlAway(forcing(p1, ModelCode::Cst)),
+    ] {
+        core.handle(message, 20.0, &mut |o| {
+            if let Outbound::Answered { status, .. } = o {
+                statuses.push(status);
+            }
+        });
+    }
+    core.close_store();
+    assert_eq!(statuses, [Status::Ok]);
+    let p1_row = stored_user(dir.path(), "p1");
+    assert!(
+        p1_row.samples.is_empty() && p1_row.fit.is_none(),
+        "cold, not the deleted calibration"
+    );
+    assert_eq!(
+        p1_row.settings.and_then(|s| s.model),
+        Some(StoredModelChoice::Fixed(ModelKind::Cst))
+    );
 }
 
 /// The engine's model of a model code.
