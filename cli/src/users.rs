@@ -136,6 +136,18 @@ pub fn run(args: &UsersArgs) -> Result<()> {
     }
 }
 
+/// The store at `path` opened for writing, once no service runs under
+/// `prefix` (the caller found none); an error if there is no store.
+fn open_without_service(path: &std::path::Path, prefix: &str) -> Result<Store> {
+    if !path.exists() {
+        bail!(
+            "no service {prefix:?} is running and there is no store at {}",
+            path.display()
+        );
+    }
+    Ok(Store::open(path, 0o600)?)
+}
+
 /// Asks the service running under `prefix`, if there is one, to `verb` the
 /// user of `request`: its answer if it did (`None`: no service runs), an
 /// error naming the reason if it did not.
@@ -175,13 +187,7 @@ fn change(path: &std::path::Path, prefix: &str, id: &str, request: ControlReques
         println!("{done} {id:?} through the running service {prefix:?} ({message})");
         return Ok(());
     }
-    if !path.exists() {
-        bail!(
-            "no service {prefix:?} is running and there is no store at {}",
-            path.display()
-        );
-    }
-    let mut store = Store::open(path, 0o600)?;
+    let mut store = open_without_service(path, prefix)?;
     let Some(stored) = store.load(id)? else {
         bail!("no user {id:?} in {}", path.display());
     };
@@ -289,13 +295,7 @@ fn delete(path: &std::path::Path, prefix: &str, id: &str) -> Result<()> {
         );
         return Ok(());
     }
-    if !path.exists() {
-        bail!(
-            "no service {prefix:?} is running and there is no store at {}",
-            path.display()
-        );
-    }
-    let mut store = Store::open(path, 0o600)?;
+    let mut store = open_without_service(path, prefix)?;
     if !store.delete(id)? {
         bail!("no user {id:?} in {}", path.display());
     }

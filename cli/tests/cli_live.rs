@@ -290,9 +290,16 @@ fn watch_shows_the_services_refusals_by_reason() {
 
 /// `gazecal users --store STORE --prefix PREFIX ARGS…`: status, stdout, stderr.
 fn users(store: &Path, prefix: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
+    let store = store.to_str().unwrap();
+    let mut all = vec!["users", "--prefix", prefix, "--store", store];
+    all.extend_from_slice(args);
+    gazecal(&all)
+}
+
+/// `gazecal --log warn ARGS…`: exit status, stdout, stderr.
+fn gazecal(args: &[&str]) -> (std::process::ExitStatus, String, String) {
     let out = Command::new(BIN)
-        .args(["--log", "warn", "users", "--prefix", prefix, "--store"])
-        .arg(store)
+        .args(["--log", "warn"])
         .args(args)
         .output()
         .unwrap();
@@ -431,13 +438,9 @@ fn users_reads_and_changes_the_store_with_or_without_a_service() {
 
 /// `gazecal control …` against `prefix`: exit status, stdout, stderr.
 fn control(prefix: &str, args: &[&str]) -> (std::process::ExitStatus, String, String) {
-    let out = Command::new(BIN)
-        .args(["--log", "warn", "control", "--prefix", prefix])
-        .args(args)
-        .output()
-        .unwrap();
-    let text = |b: Vec<u8>| String::from_utf8(b).unwrap();
-    (out.status, text(out.stdout), text(out.stderr))
+    let mut all = vec!["control", "--prefix", prefix];
+    all.extend_from_slice(args);
+    gazecal(&all)
 }
 
 /// `gazecal control … --json` that must succeed, parsed.
