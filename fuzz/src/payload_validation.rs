@@ -15,6 +15,8 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
+use crate::convert::{action_record, gaze_record, speech_record, target_record};
+use crate::scene::HotScene;
 use gazecal_engine::geometry::head_rotation;
 use gazecal_engine::prior::{LabelConfig, Labelled, UserFrame};
 use gazecal_engine::vfoa::VfoaThreshold;
@@ -27,8 +29,6 @@ use gazecal_ipc_types::{
     POSITION_BOUND, QUATERNION_NORM_TOLERANCE, RESERVED_TARGET_ID, USER_PAGE_LEN,
 };
 use gazecal_recording::{Header, Record, RecordingWriter};
-use gazecal_service::convert::{action_record, gaze_record, speech_record, target_record};
-use gazecal_service::scene::HotScene;
 
 /// Checks `data` as the payload type its first byte selects.
 pub fn run(data: &[u8]) {

@@ -1,5 +1,8 @@
 //! Validated IPC payloads as session records, so that the live service
 //! feeds the same session adapter as `gazecal eval`.
+//!
+//! Also compiled into the fuzz crate by path (`fuzz/src/lib.rs`): it uses
+//! nothing else of this crate.
 
 use gazecal_ipc_types::{
     Action, ActionEvent, Field, GazeFrame, PayloadError, SpeechEvent, TargetKind, TargetOp, TargetUpdate,

@@ -8,6 +8,9 @@
 //! bytes (at 64 users, 64 updates and 64 frames per 30 Hz tick each scan up
 //! to 64 targets; a scene holds up to the configured `max_targets`, 128 by
 //! default, sized at start).
+//!
+//! Also compiled into the fuzz crate by path (`fuzz/src/lib.rs`): it uses
+//! nothing else of this crate.
 
 use gazecal_engine::geometry::head_rotation;
 use gazecal_engine::vfoa::{TargetPositions, VfoaThreshold};

@@ -4,7 +4,7 @@
 //! match the uncalibrated error; the ranges here are documented in the
 //! README.
 
-mod common;
+use crate::common;
 
 use gazecal_simulator::Scenario;
 

@@ -1,6 +1,6 @@
 //! Same seed → identical records; different seed → different records.
 
-mod common;
+use crate::common;
 
 use gazecal_simulator::{header, Scenario};
 

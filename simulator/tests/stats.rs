@@ -1,7 +1,7 @@
 //! Prints the measured statistics of every scenario (run with
 //! `--nocapture`; the README's table comes from here).
 
-mod common;
+use crate::common;
 
 use gazecal_simulator::Scenario;
 

@@ -1,7 +1,7 @@
 //! Records are sorted, valid (the recording crate's writer and reader
 //! accept them) and structured as the format requires.
 
-mod common;
+use crate::common;
 
 use gazecal_recording::{Record, RecordingReader, RecordingWriter};
 use gazecal_simulator::{header, simulate, Scenario};

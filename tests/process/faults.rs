@@ -17,7 +17,8 @@
 //!   frozen one).
 //!
 //! (Registered as a test of the `gazecal` package, which builds the binary for it; kept out of
-//! `tests/tests/`, which the `gazecal-tests` package compiles without these dependencies.)
+//! `tests/tests/`, which the `gazecal-tests` package compiles without these dependencies;
+//! not merged into `cli/tests/cli.rs`, as its tests kill processes and replay in real time.)
 
 use gazecal_clients::consumer::{CorrectedStream, Wake};
 use gazecal_ipc_types::{ServiceNames, CORRECTED_FLAG_CALIBRATED};

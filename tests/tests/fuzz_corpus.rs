@@ -4,18 +4,13 @@
 //! regression input, or an invariant broken by a later change) fails here.
 //!
 //! The bodies are the very files the libFuzzer binaries use (`fuzz/src/`),
-//! included as modules, so there is one copy of each.
+//! included as modules at the root of this test binary (`suite.rs`; they name
+//! each other `crate::pipeline`, as in the fuzz crate), so there is one copy of
+//! each.
 
 use std::path::{Path, PathBuf};
 
-#[path = "../../fuzz/src/idiap_txt.rs"]
-mod idiap_txt;
-#[path = "../../fuzz/src/payload_validation.rs"]
-mod payload_validation;
-#[path = "../../fuzz/src/pipeline.rs"]
-mod pipeline;
-#[path = "../../fuzz/src/session_recording.rs"]
-mod session_recording;
+use crate::{idiap_txt, payload_validation, pipeline, session_recording};
 
 fn corpus(target: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

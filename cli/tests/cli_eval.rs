@@ -2,22 +2,17 @@
 //! the letter, is deterministic, refuses bad input with one line naming
 //! file, line and field; `simulate`, `convert` and `priors` work.
 //!
-//! These tests spawn the built binary. They are compiled twice — as an
-//! integration test of the `gazecal` package (see `cli/Cargo.toml`), where
-//! cargo builds the binary and sets `CARGO_BIN_EXE_gazecal`, and as one of
-//! `gazecal-tests`, where they do nothing (the binary may not be built).
+//! These tests spawn the binary cargo built for this package's tests
+//! (`CARGO_BIN_EXE_gazecal`).
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
-fn binary() -> Option<PathBuf> {
-    option_env!("CARGO_BIN_EXE_gazecal").map(PathBuf::from)
-}
+const BIN: &str = env!("CARGO_BIN_EXE_gazecal");
 
 fn gazecal(args: &[&str]) -> Output {
-    let bin = binary().expect("run with the gazecal package");
-    Command::new(bin).args(args).output().expect("gazecal runs")
+    Command::new(BIN).args(args).output().expect("gazecal runs")
 }
 
 fn ok(args: &[&str]) -> String {
@@ -151,9 +146,6 @@ fn check_document(doc: &Value, mode: &str, models: &[&str]) {
 
 #[test]
 fn eval_json_follows_the_spec() {
-    if binary().is_none() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let rec = simulate(dir.path(), "dyad-interview", 3, 40, "dyad.jsonl.gz");
     let out = ok(&["eval", "--json", "--quiet", "--models", "cst,lin_gaze,auto", &rec]);
@@ -184,9 +176,6 @@ fn eval_json_follows_the_spec() {
 
 #[test]
 fn same_seed_same_json() {
-    if binary().is_none() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let rec = simulate(dir.path(), "meeting4", 2, 30, "m.jsonl");
     let run = |seed: &str| {
@@ -209,9 +198,6 @@ fn same_seed_same_json() {
 
 #[test]
 fn prior_switch_splits_the_pooled_labels() {
-    if binary().is_none() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let rec = simulate(dir.path(), "manip-om", 1, 90, "om.jsonl");
     let n_calib = |prior: &str| -> u64 {
@@ -246,9 +232,6 @@ const GAZE: &str = r#"{"type":"gaze","t":1.0,"user":"p1","eye":[0.0,1.1,0.0],"he
 
 #[test]
 fn malformed_input_fails_with_one_line_naming_line_and_field() {
-    if binary().is_none() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let truth_unknown = r#"{"type":"truth","t":1.0,"user":"p1","vfoa":"p9"}"#;
     let cases: [(String, u32, &str); 5] = [
@@ -309,9 +292,6 @@ fn idiap_file(bad_line: bool) -> String {
 
 #[test]
 fn convert_and_read_idiap_txt() {
-    if binary().is_none() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let txt = dir.path().join("s1.txt");
     std::fs::write(&txt, idiap_file(false)).unwrap();
@@ -344,9 +324,6 @@ fn convert_and_read_idiap_txt() {
 
 #[test]
 fn priors_reports_precision_and_kept_share() {
-    if binary().is_none() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let rec = simulate(dir.path(), "manip-om", 1, 60, "om.jsonl");
     let doc: Value = serde_json::from_str(&ok(&["priors", "--json", &rec])).unwrap();
