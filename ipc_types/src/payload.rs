@@ -832,7 +832,8 @@ payload! {
         pub sample_count: u32,
         /// Rows `[a11 a12 b11 b12 c1, a21 a22 b21 b22 c2]` (engine `Params::to_rows`).
         pub params: [f64; 10],
-        /// Increases by one with every new fit or reset of this user.
+        /// Increases by one with every new fit, reset or delete of this user; never goes back
+        /// within one run of the service (a consumer keeps the highest).
         pub generation: u64,
         /// Session time of the fit, seconds (the `t` of the frame whose sample triggered it),
         /// for a fit made since the user joined; 0 for the identity and for the model the user

@@ -94,7 +94,10 @@ pub struct CalibStats {
     /// Control requests for a served user whose first frame had not passed
     /// alignment yet, done once it had (see [`MAX_DEFERRED`]).
     pub controls_deferred: u64,
-    /// Deferred control requests dropped: more than [`MAX_DEFERRED`] waited.
+    /// Deferred control requests dropped: more than [`MAX_DEFERRED`] waited,
+    /// or their user left before their first frame and the request could
+    /// not be done on what the service keeps of them (e.g. a reset of a
+    /// user who is not stored).
     pub controls_dropped: u64,
 }
 
@@ -102,6 +105,11 @@ pub struct CalibStats {
 /// until their user's first frame passes alignment: a few per user joining
 /// at once, bounded against a client repeating requests for a silent user.
 pub const MAX_DEFERRED: usize = 256;
+
+/// Users deleted while not in the session whose last generation is kept
+/// for their return (see `Calibration::deleted`); beyond it, one is
+/// forgotten (their generations would start again from 1).
+pub const MAX_DELETED_KEPT: usize = 65_536;
 
 /// One user's calibration.
 #[derive(Debug)]
@@ -143,6 +151,12 @@ pub struct Calibration {
     /// Control requests for served users the session adapter has not seen
     /// yet (their frames still in alignment), in arrival order.
     deferred: Vec<ControlRequest>,
+    /// Users deleted in this run whom the session adapter did not know
+    /// then, with the generation of the identity published for them at the
+    /// delete: a cold calibration of theirs starts from it, so that their
+    /// generations go on rising for consumers that keep the highest (at
+    /// most [`MAX_DELETED_KEPT`]).
+    deleted: HashMap<String, u64>,
     stats: CalibStats,
     threshold: f64,
 }
@@ -166,6 +180,7 @@ impl Calibration {
             slots: HashMap::new(),
             unparked: Vec::new(),
             deferred: Vec::new(),
+            deleted: HashMap::new(),
             stats: CalibStats::default(),
             threshold: config.vfoa_threshold_deg.to_radians(),
             config,
@@ -232,7 +247,7 @@ impl Calibration {
             }
             Inbound::Left { user, .. } => {
                 if let Ok(name) = user.as_str() {
-                    self.left(name);
+                    self.left(name, out);
                 }
                 Ok(())
             }
@@ -267,7 +282,7 @@ impl Calibration {
             .find(|(n, s)| s.index == slot.index && n.as_str() != name);
         if let Some(holder) = holder.map(|(n, _)| n.clone()) {
             self.stats.left_by_join += 1;
-            self.left(&holder);
+            self.left(&holder, out);
         }
         self.slots.insert(name.to_owned(), slot);
         self.revive(name);
@@ -280,15 +295,73 @@ impl Calibration {
     }
 
     /// A user who left: their calibration is parked in the store and their
-    /// frame history, of no use any more, released.
-    fn left(&mut self, name: &str) {
+    /// frame history, of no use any more, released. Requests of theirs that
+    /// waited for their first frame to pass alignment (answered `Ok`) are
+    /// done now, on what the service keeps of them, as for a user not served.
+    fn left(&mut self, name: &str, out: &mut impl FnMut(Outbound)) {
         self.slots.remove(name);
-        self.deferred.retain(|r| r.user.as_str() != Ok(name));
+        let (waiting, others): (Vec<_>, Vec<_>) = std::mem::take(&mut self.deferred)
+            .into_iter()
+            .partition(|r| r.user.as_str() == Ok(name));
+        self.deferred = others;
         // Read from the store for frames that never aligned: the store has
         // the same (nothing changes a staged calibration).
         self.staged.remove(name);
         self.park(name);
         self.adapter.release_user(name);
+        for request in &waiting {
+            self.done_after_leaving(name, request, out);
+        }
+    }
+
+    /// A request for `name` that waited for their first frame, done after
+    /// they left without one: a setting or a delete as for any user not
+    /// served, a reset on their stored calibration.
+    fn done_after_leaving(&mut self, name: &str, request: &ControlRequest, out: &mut impl FnMut(Outbound)) {
+        let status = match request.op() {
+            Ok(ControlOp::DeleteUser) => {
+                self.delete_user(name, out);
+                Status::Ok
+            }
+            Ok(ControlOp::ResetUser) => self.reset_stored(name, out),
+            Ok(op) if op.is_setting() => self.control_away(request, out),
+            _ => Status::InvalidRequest,
+        };
+        if status != Status::Ok {
+            self.stats.controls_dropped += 1;
+            tracing::warn!(
+                user = name,
+                op = request.op,
+                ?status,
+                "a request that waited for the user's first frame could not be done after they left"
+            );
+        }
+    }
+
+    /// Resets the calibration `name` has in the store (settings kept), one
+    /// generation on, and withdraws its model from consumers that correct
+    /// gaze themselves; `UnknownUser` if not stored.
+    fn reset_stored(&mut self, name: &str, out: &mut impl FnMut(Outbound)) -> Status {
+        let Some(mut cal) = self.resume(name) else {
+            return Status::UnknownUser;
+        };
+        cal.calibrator.reset();
+        cal.generation += 1;
+        cal.fitted_at = 0.0;
+        let interner = self.adapter.interner();
+        let Some(persist) = &mut self.persist else {
+            return Status::UnknownUser;
+        };
+        if !persist.park(stored(name, &cal, |id| interner.name(id))) {
+            return Status::Busy;
+        }
+        if let Ok(id) = Id::new(name) {
+            out(Outbound::Withdrawn(ModelParams {
+                generation: cal.generation,
+                ..ModelParams::identity(id)
+            }));
+        }
+        Status::Ok
     }
 
     /// Releases what alignment allows at wall time `now` without new input
@@ -356,6 +429,13 @@ impl Calibration {
     pub fn settings_in_memory(&self, name: &str) -> Option<StoredSettings> {
         let index = self.adapter.user(name)?;
         self.users.get(index)?.as_ref().map(|cal| cal.settings)
+    }
+
+    /// The parameter generation of `name`'s calibration in memory, if any:
+    /// what their next published parameters go on from.
+    pub fn generation_in_memory(&self, name: &str) -> Option<u64> {
+        let index = self.adapter.user(name)?;
+        self.users.get(index)?.as_ref().map(|cal| cal.generation)
     }
 
     /// The calibration of `name` in memory, if any.
@@ -508,6 +588,7 @@ impl Calibration {
             config: &self.config,
             users: &mut self.users,
             staged: &mut self.staged,
+            deleted: &self.deleted,
             names: &mut self.names,
             current,
             threshold: self.threshold,
@@ -687,31 +768,76 @@ impl Calibration {
     }
 
     /// Forgets a user everywhere: memory, staging and the store. If they
-    /// are served, they continue uncalibrated and learn afresh.
+    /// are served, they continue uncalibrated and learn afresh. Their
+    /// parameter generations go on rising from the last published, so a
+    /// consumer that keeps each user's highest generation takes the
+    /// identity now and their new fits later; one not served is sent the
+    /// identity as [`Outbound::Withdrawn`].
     fn delete_user(&mut self, name: &str, out: &mut impl FnMut(Outbound)) {
+        let last = self.last_generation(name);
         self.staged.remove(name);
         if let Some(persist) = &mut self.persist {
             persist.delete(name);
         }
+        let generation = last + 1;
+        if let Ok(id) = Id::new(name) {
+            let identity = ModelParams {
+                generation,
+                ..ModelParams::identity(id)
+            };
+            match self.slots.get(name) {
+                // Their slot serves them uncalibrated from their next frame.
+                Some(&slot) => out(Outbound::Params {
+                    slot,
+                    params: identity,
+                }),
+                None if last > 0 => out(Outbound::Withdrawn(identity)),
+                None => {}
+            }
+        }
+        tracing::info!(user = name, generation, "deleted");
         let Some(index) = self.adapter.user(name) else {
+            if last > 0 {
+                if self.deleted.len() >= MAX_DELETED_KEPT && !self.deleted.contains_key(name) {
+                    let forgotten = self.deleted.keys().next().cloned();
+                    forgotten.map(|n| self.deleted.remove(&n));
+                }
+                self.deleted.insert(name.to_owned(), generation);
+            }
             return;
         };
-        let generation = self
-            .users
-            .get(index)
-            .and_then(Option::as_ref)
-            .map_or(0, |c| c.generation);
         let mut fresh = cold_calibration(&self.config, index);
-        fresh.generation = generation + 1;
+        fresh.generation = generation;
         // Not dirty: nothing is stored until they give new samples.
         fresh.dirty = false;
-        if let Some(slot) = self.slots.get(name) {
-            publish_params(&fresh, name, *slot, out);
-        }
         if let Some(entry) = self.users.get_mut(index) {
             *entry = Some(Box::new(fresh));
         }
-        tracing::info!(user = name, "deleted");
+    }
+
+    /// The highest parameter generation `name` was published with, as far
+    /// as this service knows: in memory, staged, stored (a parked user, or
+    /// one stored by an earlier run) or at an earlier delete; 0 if none.
+    fn last_generation(&mut self, name: &str) -> u64 {
+        let in_memory = self.calibration_of_mut(name).map(|cal| cal.generation);
+        let stored = match (in_memory, self.persist.as_mut()) {
+            (None, Some(persist)) => match persist.load(name) {
+                Ok(stored) => stored.map(|s| s.generation),
+                Err(e) => {
+                    tracing::warn!(
+                        user = name,
+                        "cannot read the stored generation before a delete: {e}"
+                    );
+                    None
+                }
+            },
+            _ => None,
+        };
+        [in_memory, stored, self.deleted.get(name).copied()]
+            .into_iter()
+            .flatten()
+            .max()
+            .unwrap_or(0)
     }
 }
 
@@ -846,6 +972,7 @@ struct Sink<'a> {
     config: &'a ServiceConfig,
     users: &'a mut Vec<Option<Box<UserCalibration>>>,
     staged: &'a mut HashMap<String, Box<UserCalibration>>,
+    deleted: &'a HashMap<String, u64>,
     names: &'a mut Vec<String>,
     current: Option<(GazeFrame, SlotRef, u64)>,
     threshold: f64,
@@ -869,6 +996,11 @@ impl SessionSink for Sink<'_> {
         }
         if let Some(resumed) = self.staged.remove(name) {
             self.users[user] = Some(resumed);
+        } else if let (Some(&generation), Some(Some(cal))) =
+            (self.deleted.get(name), self.users.get_mut(user))
+        {
+            // Deleted earlier in this run: on from the identity published then.
+            cal.generation = cal.generation.max(generation);
         }
     }
 

@@ -67,6 +67,12 @@ pub enum Outbound {
         /// The parameters.
         params: ModelParams,
     },
+    /// The identity for a user deleted or reset while not served (parked,
+    /// or stored by an earlier run), one generation above the last they were
+    /// published with: a consumer correcting gaze itself from the `params`
+    /// stream (it keeps each user's highest generation) stops using the
+    /// deleted model. Published as it is; no slot takes it.
+    Withdrawn(ModelParams),
     /// A corrected frame in ordered serving.
     Corrected(CorrectedGaze),
     /// What became of an [`Inbound::ControlAway`] request: `Ok` (done),

@@ -478,6 +478,8 @@ impl<'a> HotState<'a> {
                 state.params = (params.model != ModelCode::None.code()).then_some(params);
                 Installed::Params(params)
             }
+            // No slot holds the user: only published.
+            Outbound::Withdrawn(params) => Installed::Params(params),
             Outbound::Corrected(c) => Installed::Corrected(c),
             Outbound::Answered { request, status } => Installed::Answered { request, status },
         }

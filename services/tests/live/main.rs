@@ -13,6 +13,7 @@ mod control_at_start;
 mod control_before_first_frame;
 mod control_when_behind;
 mod core_matches_eval;
+mod deleted_users;
 mod live_matches_eval;
 mod lost_messages;
 mod multi_user;

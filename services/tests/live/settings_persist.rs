@@ -9,9 +9,10 @@ use crate::common;
 
 use common::simulate;
 use gazecal_engine::ModelKind;
-use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode, Status};
+use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode, ModelParams, Status};
 use gazecal_service::messages::{Inbound, Outbound};
-use gazecal_service::store::{Store, StoredModelChoice, StoredRefit, StoredSettings};
+use gazecal_service::registry::SlotRef;
+use gazecal_service::store::{Store, StoredModelChoice, StoredRefit, StoredSettings, StoredUser};
 use gazecal_simulator::Scenario;
 use std::path::Path;
 
@@ -456,4 +457,93 @@ fn model_kind_of(code: ModelCode) -> ModelKind {
         ModelCode::LinHeadGazeReg => ModelKind::LinHeadGazeReg,
         other => panic!("not used here: {other:?}"),
     }
+}
+
+/// p1 stored by a first session; in a second, p1 joins, `requests` come
+/// before any frame of theirs has passed alignment (so they wait for it,
+/// answered `Ok`), and p1 leaves without one. The generation p1 was stored
+/// with, p1's row after the second session, and the identities withdrawn
+/// for p1's consumers.
+fn requests_then_leave(requests: &[ControlRequest]) -> (u64, Option<StoredUser>, Vec<ModelParams>) {
+    let dir = tempfile::tempdir().unwrap();
+    let first = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 20.0);
+    let p1 = Id::new("p1").unwrap();
+    session(dir.path(), &first, p1, &[]);
+    let before = stored_user(dir.path(), "p1");
+    let mut core = common::calibration_with_store(dir.path());
+    let slot = SlotRef {
+        index: 0,
+        generation: 0,
+    };
+    let mut withdrawn = Vec::new();
+    let messages = std::iter::once(Inbound::Joined { slot, user: p1 })
+        .chain(requests.iter().map(|r| Inbound::Control(*r)))
+        .chain([Inbound::Left { slot, user: p1 }]);
+    for message in messages {
+        core.handle(message, 0.0, &mut |o| {
+            if let Outbound::Withdrawn(params) = o {
+                withdrawn.push(params);
+            }
+        });
+    }
+    assert_eq!(core.stats().controls_dropped, 0);
+    core.close_store();
+    let after = Store::open_read_only(&dir.path().join("store.sqlite"))
+        .unwrap()
+        .load("p1")
+        .unwrap();
+    assert!(before.fit.is_some(), "p1 was calibrated");
+    (before.generation, after.map(|a| StoredUser::clone(&a)), withdrawn)
+}
+
+#[test]
+fn requests_waiting_for_a_first_frame_are_done_when_the_user_leaves_without_one() {
+    let p1 = Id::new("p1").unwrap();
+    let (generation, row, withdrawn) = requests_then_leave(&[forcing(p1, ModelCode::Cst)]);
+    let row = row.expect("p1 stays stored");
+    assert_eq!(
+        row.settings.and_then(|s| s.model),
+        Some(StoredModelChoice::Fixed(ModelKind::Cst)),
+        "the force reached the store"
+    );
+    assert!(
+        row.fit.is_some() && row.generation == generation,
+        "the calibration is kept"
+    );
+    assert!(withdrawn.is_empty());
+
+    let reset = ControlRequest {
+        user: p1,
+        ..ControlRequest::new(ControlOp::ResetUser)
+    };
+    let (generation, row, withdrawn) = requests_then_leave(&[forcing(p1, ModelCode::Cst), reset]);
+    let row = row.expect("p1 stays stored");
+    assert!(row.samples.is_empty() && row.fit.is_none(), "reset in the store");
+    assert_eq!(row.generation, generation + 1);
+    assert_eq!(
+        row.settings.and_then(|s| s.model),
+        Some(StoredModelChoice::Fixed(ModelKind::Cst)),
+        "a reset keeps the settings"
+    );
+    assert_eq!(
+        withdrawn,
+        [ModelParams {
+            generation: generation + 1,
+            ..ModelParams::identity(p1)
+        }]
+    );
+
+    let delete = ControlRequest {
+        user: p1,
+        ..ControlRequest::new(ControlOp::DeleteUser)
+    };
+    let (generation, row, withdrawn) = requests_then_leave(&[forcing(p1, ModelCode::Cst), delete]);
+    assert!(row.is_none(), "deleted from the store");
+    assert_eq!(
+        withdrawn,
+        [ModelParams {
+            generation: generation + 1,
+            ..ModelParams::identity(p1)
+        }]
+    );
 }
