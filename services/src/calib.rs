@@ -19,7 +19,7 @@ use gazecal_engine::prior::{Labelled, UserFrame};
 use gazecal_engine::vfoa::estimate_vfoa;
 use gazecal_engine::{
     angles, seeded_rng, EngineRng, ModelChoice, ModelKind, OnlineCalibrator, OnlineConfig, RefitPolicy,
-    TargetId, TargetView, Vfoa,
+    ResumeError, TargetId, TargetView, Vfoa,
 };
 use gazecal_eval::protocol::{task_seed, Method, Row};
 use gazecal_eval::session::{LabelSource, SessionAdapter, SessionSink};
@@ -92,7 +92,8 @@ pub struct CalibStats {
     /// restarted).
     pub speakers_learned: u64,
     /// Control requests for a served user whose first frame had not passed
-    /// alignment yet, done once it had (see [`MAX_DEFERRED`]).
+    /// alignment yet, done once it had, or when the user left before (see
+    /// [`MAX_DEFERRED`]).
     pub controls_deferred: u64,
     /// Deferred control requests dropped: more than [`MAX_DEFERRED`] waited,
     /// or their user left before their first frame and the request could
@@ -108,7 +109,7 @@ pub const MAX_DEFERRED: usize = 256;
 
 /// Users deleted while not in the session whose last generation is kept
 /// for their return (see `Calibration::deleted`); beyond it, one is
-/// forgotten (their generations would start again from 1).
+/// forgotten, an arbitrary one (their generations would start again from 1).
 pub const MAX_DELETED_KEPT: usize = 65_536;
 
 /// One user's calibration.
@@ -342,8 +343,23 @@ impl Calibration {
     /// generation on, and withdraws its model from consumers that correct
     /// gaze themselves; `UnknownUser` if not stored.
     fn reset_stored(&mut self, name: &str, out: &mut impl FnMut(Outbound)) -> Status {
-        let Some(mut cal) = self.resume(name) else {
+        let Some(persist) = self.persist.as_mut() else {
             return Status::UnknownUser;
+        };
+        let row = match persist.load(name) {
+            Ok(Some(row)) => row,
+            Ok(None) => return Status::UnknownUser,
+            Err(e) => {
+                tracing::error!(user = name, "cannot read the stored calibration to reset it: {e}");
+                return Status::Internal;
+            }
+        };
+        let mut cal = match self.decode(&row) {
+            Ok(cal) => cal,
+            Err(e) => {
+                tracing::error!(user = name, "the stored calibration to reset is unusable: {e}");
+                return Status::Internal;
+            }
         };
         cal.calibrator.reset();
         cal.generation += 1;
@@ -397,7 +413,11 @@ impl Calibration {
         }
     }
 
-    /// Sends the changed users (`all`: every user in memory) to the store.
+    /// Sends the changed users (`all`: every user in memory with something
+    /// to keep) to the store. A user with no sample, no fit and no setting
+    /// who is not changed is not written even then: nothing of theirs is
+    /// lost, and a user deleted in this run (kept cold in memory) is not
+    /// stored again.
     fn save_changed(&mut self, all: bool) {
         let Some(persist) = &mut self.persist else { return };
         let interner = self.adapter.interner();
@@ -405,7 +425,10 @@ impl Calibration {
         let mut indices = Vec::new();
         for (index, cal) in self.users.iter().enumerate() {
             let Some(cal) = cal else { continue };
-            if cal.dirty || all {
+            let empty = cal.calibrator.set().is_empty()
+                && cal.calibrator.current().is_none()
+                && cal.settings == NO_SETTINGS;
+            if cal.dirty || (all && !empty) {
                 let name = self.names.get(index).map_or("", String::as_str);
                 batch.push(std::sync::Arc::new(stored(name, cal, |id| interner.name(id))));
                 indices.push(index);
@@ -503,28 +526,16 @@ impl Calibration {
                 return None;
             }
         };
-        let state = stored.to_state(|label| self.adapter.intern(label));
-        let settings = stored.settings.unwrap_or(NO_SETTINGS);
-        match OnlineCalibrator::resume(
-            with_settings(self.config.online, &settings),
-            rng_from(&stored.rng),
-            &state,
-        ) {
-            Ok(calibrator) => {
+        match self.decode(&stored) {
+            Ok(cal) => {
                 self.stats.resumed += 1;
                 tracing::info!(
                     user = name,
-                    samples = state.samples.len(),
-                    model = ?state.current.map(|f| f.model),
+                    samples = cal.calibrator.set().len(),
+                    model = ?cal.calibrator.current().map(|f| f.model),
                     "resumed the stored calibration"
                 );
-                Some(Box::new(UserCalibration {
-                    calibrator,
-                    generation: stored.generation,
-                    fitted_at: 0.0,
-                    settings,
-                    dirty: false,
-                }))
+                Some(cal)
             }
             Err(e) => {
                 self.stats.resume_errors += 1;
@@ -535,6 +546,25 @@ impl Calibration {
                 None
             }
         }
+    }
+
+    /// A stored calibration as one in memory (its labels' targets interned
+    /// in the session adapter).
+    fn decode(&mut self, stored: &StoredUser) -> Result<Box<UserCalibration>, ResumeError> {
+        let state = stored.to_state(|label| self.adapter.intern(label));
+        let settings = stored.settings.unwrap_or(NO_SETTINGS);
+        let calibrator = OnlineCalibrator::resume(
+            with_settings(self.config.online, &settings),
+            rng_from(&stored.rng),
+            &state,
+        )?;
+        Ok(Box::new(UserCalibration {
+            calibrator,
+            generation: stored.generation,
+            fitted_at: 0.0,
+            settings,
+            dirty: false,
+        }))
     }
 
     /// Writes a leaving user to the store and frees their calibration.
@@ -776,18 +806,21 @@ impl Calibration {
     fn delete_user(&mut self, name: &str, out: &mut impl FnMut(Outbound)) {
         let last = self.last_generation(name);
         self.staged.remove(name);
+        // Parked later, they would be stored again (cold).
+        self.unparked.retain(|n| n != name);
         if let Some(persist) = &mut self.persist {
             persist.delete(name);
         }
         let generation = last + 1;
+        let served = self.slots.get(name).copied();
         if let Ok(id) = Id::new(name) {
             let identity = ModelParams {
                 generation,
                 ..ModelParams::identity(id)
             };
-            match self.slots.get(name) {
+            match served {
                 // Their slot serves them uncalibrated from their next frame.
-                Some(&slot) => out(Outbound::Params {
+                Some(slot) => out(Outbound::Params {
                     slot,
                     params: identity,
                 }),
@@ -797,10 +830,13 @@ impl Calibration {
         }
         tracing::info!(user = name, generation, "deleted");
         let Some(index) = self.adapter.user(name) else {
-            if last > 0 {
+            // Something was published at `generation`: their first fit
+            // must be above it.
+            if last > 0 || served.is_some() {
                 if self.deleted.len() >= MAX_DELETED_KEPT && !self.deleted.contains_key(name) {
-                    let forgotten = self.deleted.keys().next().cloned();
-                    forgotten.map(|n| self.deleted.remove(&n));
+                    if let Some(forgotten) = self.deleted.keys().next().cloned() {
+                        self.deleted.remove(&forgotten);
+                    }
                 }
                 self.deleted.insert(name.to_owned(), generation);
             }

@@ -15,10 +15,11 @@
 //!
 //! The writer thread gets batches through a bounded channel. When it is
 //! full (the disk is slower than the flushes), the batch is not sent and
-//! its users stay marked as changed for the next flush; a failed commit is
-//! retried with the next batch. Users parked in a batch not yet committed
+//! its users stay marked as changed for the next flush; a failed commit or
+//! deletion is retried with the next command, and nothing after it counts
+//! as committed until it succeeds. Users parked in a batch not yet committed
 //! are kept in memory until it is, so a user returning at once is never
-//! resumed from an older state.
+//! resumed from an older state, and a deleted one never found again.
 
 use crate::priority::BackgroundPriority;
 use crate::store::{Store, StoreError, StoredRng, StoredUser};
@@ -40,7 +41,7 @@ pub struct PersistStats {
     pub commits: AtomicU64,
     /// User states written.
     pub users_written: AtomicU64,
-    /// Commits that failed (retried with the next batch).
+    /// Commits and deletions that failed (retried with the next command).
     pub failures: AtomicU64,
 }
 
@@ -225,53 +226,80 @@ impl Drop for Persistence {
 }
 
 /// The writer thread: commits each batch (merged with any that failed
-/// before) and publishes the sequence number committed.
+/// before), deletes (again, those that failed before), and publishes the
+/// sequence number up to which everything is done.
 fn write_loop(store: &mut Store, rx: &Receiver<Command>, committed: &AtomicU64, stats: &PersistStats) {
-    let mut retry: HashMap<String, Arc<StoredUser>> = HashMap::new();
+    let mut pending = Pending::default();
     while let Ok(command) = rx.recv() {
-        match command {
+        let seq = match command {
             Command::Save(seq, users) => {
                 for user in users {
-                    retry.insert(user.id.clone(), user);
+                    // A later state of a user replaces their row: a deletion
+                    // still to retry is overtaken by it.
+                    pending.deletes.retain(|id| *id != user.id);
+                    pending.saves.insert(user.id.clone(), user);
                 }
-                match store.save(retry.values().map(|u| &**u)) {
-                    Ok(()) => {
-                        stats.commits.fetch_add(1, Ordering::Relaxed);
-                        stats
-                            .users_written
-                            .fetch_add(retry.len() as u64, Ordering::Relaxed);
-                        retry.clear();
-                        committed.store(seq, Ordering::Release);
-                    }
-                    Err(e) => {
-                        stats.failures.fetch_add(1, Ordering::Relaxed);
-                        tracing::error!(
-                            users = retry.len(),
-                            "saving calibrations failed (will retry): {e}"
-                        );
-                    }
-                }
+                seq
             }
             Command::Delete(seq, id) => {
-                retry.remove(&id);
-                match store.delete(&id) {
-                    Ok(_) => {
-                        if retry.is_empty() {
-                            committed.store(seq, Ordering::Release);
-                        }
-                    }
-                    Err(e) => {
-                        stats.failures.fetch_add(1, Ordering::Relaxed);
-                        tracing::error!(user = id, "deleting a calibration failed: {e}");
-                    }
+                pending.saves.remove(&id);
+                if !pending.deletes.contains(&id) {
+                    pending.deletes.push(id);
+                }
+                seq
+            }
+        };
+        if pending.write(store, stats) {
+            committed.store(seq, Ordering::Release);
+        }
+    }
+    if !pending.write(store, stats) {
+        tracing::error!(
+            users = pending.saves.len(),
+            deletions = pending.deletes.len(),
+            "the final write of the calibration store failed"
+        );
+    }
+}
+
+/// What the writer has still to write: states to save and users to
+/// delete, kept from a failed attempt for the next.
+#[derive(Default)]
+struct Pending {
+    saves: HashMap<String, Arc<StoredUser>>,
+    deletes: Vec<String>,
+}
+
+impl Pending {
+    /// Writes what is pending; true when nothing is left.
+    fn write(&mut self, store: &mut Store, stats: &PersistStats) -> bool {
+        if !self.saves.is_empty() {
+            match store.save(self.saves.values().map(|u| &**u)) {
+                Ok(()) => {
+                    stats.commits.fetch_add(1, Ordering::Relaxed);
+                    stats
+                        .users_written
+                        .fetch_add(self.saves.len() as u64, Ordering::Relaxed);
+                    self.saves.clear();
+                }
+                Err(e) => {
+                    stats.failures.fetch_add(1, Ordering::Relaxed);
+                    tracing::error!(
+                        users = self.saves.len(),
+                        "saving calibrations failed (will retry): {e}"
+                    );
                 }
             }
         }
-    }
-    if !retry.is_empty() {
-        if let Err(e) = store.save(retry.values().map(|u| &**u)) {
-            tracing::error!(users = retry.len(), "final save of calibrations failed: {e}");
-        }
+        self.deletes.retain(|id| match store.delete(id) {
+            Ok(_) => false,
+            Err(e) => {
+                stats.failures.fetch_add(1, Ordering::Relaxed);
+                tracing::error!(user = id, "deleting a calibration failed (will retry): {e}");
+                true
+            }
+        });
+        self.saves.is_empty() && self.deletes.is_empty()
     }
 }
 

@@ -352,7 +352,6 @@ pub fn run(
                         }
                     }
                 }
-                Installed::Nothing => {}
             }
         }
         notify(&ports, &mut unnotified);

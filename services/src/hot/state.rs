@@ -63,12 +63,10 @@ enum Served {
 /// A message of the calibration thread, once installed: what to publish.
 #[derive(Debug, Clone, Copy)]
 pub enum Installed {
-    /// New parameters of a served user, for consumers that correct locally.
+    /// New parameters of a user, for consumers that correct locally.
     Params(ModelParams),
     /// A corrected frame of ordered serving.
     Corrected(CorrectedGaze),
-    /// Nothing (parameters of a user who has left since).
-    Nothing,
     /// The answer to a request that waited for the calibration thread
     /// ([`Answer::Later`]), for the client still waiting for it.
     /// (Its response is [`away_answer`]'s, made by the caller: this enum
@@ -465,21 +463,38 @@ impl<'a> HotState<'a> {
     }
 
     /// A message of the calibration thread: new parameters are installed
-    /// for the user's next frame (unless the slot changed hands since);
-    /// returns what to publish.
+    /// for the user's next frame (unless the slot changed hands since; they
+    /// are published all the same); returns what to publish.
     pub fn install(&mut self, message: Outbound) -> Installed {
         match message {
             Outbound::Params { slot, params } => {
                 let state = &mut self.slots[slot.index as usize];
-                if state.generation != slot.generation {
-                    return Installed::Nothing;
+                // A slot that changed hands since keeps its holder's; the
+                // parameters are the user's all the same, for the stream.
+                if state.generation == slot.generation {
+                    // Model `None`: the user is uncalibrated again (reset, deleted).
+                    state.params = (params.model != ModelCode::None.code()).then_some(params);
                 }
-                // Model `None`: the user is uncalibrated again (reset, deleted).
-                state.params = (params.model != ModelCode::None.code()).then_some(params);
                 Installed::Params(params)
             }
-            // No slot holds the user: only published.
-            Outbound::Withdrawn(params) => Installed::Params(params),
+            Outbound::Withdrawn(params) => {
+                // A user deleted or reset while not served: not served the
+                // withdrawn model on their return either (it may have come
+                // back into `known` when they expired meanwhile), nor now
+                // if they have joined since.
+                let key = params.user.as_bytes();
+                self.known.remove(key);
+                if let Some(slot) = self.registry.get(key) {
+                    let state = &mut self.slots[slot.index as usize];
+                    if state
+                        .params
+                        .is_some_and(|held| held.generation < params.generation)
+                    {
+                        state.params = None;
+                    }
+                }
+                Installed::Params(params)
+            }
             Outbound::Corrected(c) => Installed::Corrected(c),
             Outbound::Answered { request, status } => Installed::Answered { request, status },
         }

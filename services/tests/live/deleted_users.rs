@@ -183,3 +183,207 @@ fn deleting_a_user_the_service_never_had_sends_nothing() {
     let (mut core, _, _) = calibrated(dir.path(), p1);
     assert!(handle(&mut core, Inbound::Control(delete(nobody)), nobody).is_empty());
 }
+
+/// Over the real service process and its store: a consumer correcting gaze
+/// itself (`LocalCorrector`, path 2) gets the stored model of p2 (stored by
+/// an earlier run) when p2 joins; p2 leaves (is parked) and is deleted; the
+/// consumer then holds the identity one generation on (before, nothing was
+/// published for a user not served, and it kept the deleted model).
+#[test]
+fn a_consumer_correcting_gaze_itself_drops_the_model_of_a_user_deleted_after_leaving() {
+    use common::{still_frame, unique_prefix, Input, ServiceProcess};
+    use gazecal_clients::consumer::{LocalCorrector, Wake};
+    use gazecal_clients::control::ControlClient;
+    use gazecal_clients::transport;
+    use gazecal_ipc_types::{qos, GazeFrame, ServiceNames, Status};
+    use std::time::{Duration, Instant};
+
+    const TIMEOUT: Duration = Duration::from_secs(10);
+    let dir = tempfile::tempdir().unwrap();
+    let recording = simulate(dir.path(), "earlier.jsonl", Scenario::Meeting4, 31, 20.0);
+    let mut core = common::calibration_with_store(dir.path());
+    common::feed_calibration(&recording, &mut core, &mut |_| {}, true);
+    core.close_store();
+    let store = dir.path().join("store.sqlite");
+    let stored = Store::open_read_only(&store)
+        .unwrap()
+        .load("p2")
+        .unwrap()
+        .expect("p2 is stored");
+    assert!(stored.fit.is_some(), "p2 was calibrated");
+
+    let config = dir.path().join("service.toml");
+    std::fs::write(&config, "idle_timeout_s = 0.3\n").unwrap();
+    let prefix = unique_prefix("deleted");
+    let service = ServiceProcess::start(&prefix, &["--store", store.to_str().unwrap()], Some(&config));
+    let mut corrector = LocalCorrector::open(&prefix, Wake::Blocking).unwrap();
+    let mut control = ControlClient::open(&prefix).unwrap();
+    let p2 = Id::new("p2").unwrap();
+
+    let names = ServiceNames::new(&prefix).unwrap();
+    let node = transport::node("deleted-users-test").unwrap();
+    let gaze: Input<GazeFrame> = Input::open(&node, names.gaze(), &qos::GAZE);
+    for k in 0..10u64 {
+        gaze.send(still_frame(p2, 1.0 + k as f64 / 30.0, k + 1));
+        std::thread::sleep(Duration::from_millis(33));
+    }
+    let mut wait_for = |what: &str, done: &dyn Fn(&ModelParams) -> bool| {
+        let started = Instant::now();
+        loop {
+            corrector.refresh_params().unwrap();
+            if let Some(params) = corrector.params(&p2).filter(|p| done(p)) {
+                return *params;
+            }
+            assert!(started.elapsed() < TIMEOUT, "{what}: {:?}", corrector.params(&p2));
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let held = wait_for("p2's stored model reaches the consumer on joining", &|p| {
+        p.model != ModelCode::None.code()
+    });
+    assert_eq!(held.generation, stored.generation);
+
+    // p2 expires, and is parked in the store.
+    let get = ControlRequest {
+        user: p2,
+        ..ControlRequest::new(ControlOp::GetUser)
+    };
+    let started = Instant::now();
+    while control.ask(get, TIMEOUT).unwrap().status() == Ok(Status::Ok) {
+        assert!(started.elapsed() < TIMEOUT, "p2 did not expire");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let answer = control.ask(delete(p2), TIMEOUT).unwrap();
+    assert_eq!(answer.status(), Ok(Status::Ok), "{:?}", answer.message());
+    let after = wait_for("the deleted model is withdrawn", &|p| {
+        p.model == ModelCode::None.code()
+    });
+    assert!(
+        after.generation > held.generation,
+        "above the deleted model's generation: {after:?}"
+    );
+    assert_identity(&after, p2, after.generation);
+    assert!(service.stop().success());
+    assert!(Store::open_read_only(&store)
+        .unwrap()
+        .load("p2")
+        .unwrap()
+        .is_none());
+}
+
+/// A model of `user` at `generation` that the identity is not.
+fn fitted(user: Id, generation: u64) -> ModelParams {
+    let mut params = ModelParams {
+        model: ModelCode::LinGaze.code(),
+        sample_count: 40,
+        generation,
+        ..ModelParams::identity(user)
+    };
+    params.params[4] = 0.05;
+    params
+}
+
+/// The IPC thread's side of [`Outbound::Withdrawn`]: the withdrawn model is
+/// published, and served to nobody — not to the user if they hold a slot
+/// now, nor on their return (the IPC thread keeps the last model of users
+/// who left for their return, and an expiry can put the deleted model back
+/// there after the delete was answered).
+#[test]
+fn the_ipc_thread_serves_a_withdrawn_model_to_nobody() {
+    use gazecal_ipc_types::{monotonic_ns, CORRECTED_FLAG_CALIBRATED};
+    use gazecal_service::hot::{HotState, Installed, KnownParams};
+    use gazecal_service::ServiceConfig;
+
+    let config = ServiceConfig::default();
+    let (mut to_calib, _from_hot) = rtrb::RingBuffer::new(64);
+    let (p1, p2, p3) = (
+        Id::new("p1").unwrap(),
+        Id::new("p2").unwrap(),
+        Id::new("p3").unwrap(),
+    );
+    let mut known = KnownParams::new();
+    for params in [fitted(p1, 5), fitted(p2, 7), fitted(p3, 9)] {
+        known.insert(*params.user.as_bytes(), params);
+    }
+    let mut state = HotState::new(&config, known, &mut to_calib);
+    let calibrated = |c: Option<gazecal_ipc_types::CorrectedGaze>| {
+        let c = c.expect("served at once");
+        (c.flags & CORRECTED_FLAG_CALIBRATED != 0, c.params_generation)
+    };
+    let still = common::still_frame;
+    assert_eq!(
+        calibrated(state.frame(still(p2, 0.0, 1), monotonic_ns(), 0.0)),
+        (true, 7)
+    );
+    assert_eq!(
+        calibrated(state.frame(still(p3, 0.0, 1), monotonic_ns(), 0.0)),
+        (true, 9)
+    );
+
+    for params in [
+        ModelParams {
+            generation: 6,
+            ..ModelParams::identity(p1)
+        },
+        ModelParams {
+            generation: 8,
+            ..ModelParams::identity(p2)
+        },
+        // Older than what p3's slot holds: the slot keeps it.
+        ModelParams {
+            generation: 9,
+            ..ModelParams::identity(p3)
+        },
+    ] {
+        match state.install(Outbound::Withdrawn(params)) {
+            Installed::Params(published) => assert_eq!(published, params, "published as it is"),
+            other => panic!("{other:?}"),
+        }
+    }
+    assert_eq!(
+        calibrated(state.frame(still(p2, 0.1, 2), monotonic_ns(), 0.1)),
+        (false, 0),
+        "p2, served, is uncalibrated from their next frame"
+    );
+    assert_eq!(
+        calibrated(state.frame(still(p1, 0.1, 1), monotonic_ns(), 0.1)),
+        (false, 0),
+        "p1 joins without the withdrawn model"
+    );
+    assert_eq!(
+        calibrated(state.frame(still(p3, 0.1, 2), monotonic_ns(), 0.1)),
+        (true, 9)
+    );
+}
+
+/// A user the service has never calibrated, deleted while their first frames
+/// still wait in alignment: the identity sent to their slot is generation 1,
+/// so their first fit must be generation 2 (a consumer keeping the highest
+/// generation would skip a second generation 1).
+#[test]
+fn a_served_user_deleted_before_their_first_frame_aligns_fits_above_the_identity() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 20.0);
+    let p1 = Id::new("p1").unwrap();
+    let mut core = common::calibration_with_store(dir.path());
+    let mut sent = Vec::new();
+    let mut after_join = |joined: Id| match joined == p1 {
+        true => vec![Inbound::Control(delete(p1))],
+        false => Vec::new(),
+    };
+    common::feed_calibration_with(
+        &recording,
+        &mut core,
+        &mut |o| sent.extend(sent_about(p1, o)),
+        true,
+        &mut after_join,
+    );
+    let Some(Sent::Params(_, identity)) = sent.first() else {
+        panic!("the identity in p1's slot first: {sent:?}");
+    };
+    assert_identity(identity, p1, 1);
+    let later = generations(&sent[1..]);
+    assert!(!later.is_empty(), "p1 was fitted");
+    assert_eq!(later[0], 2, "p1's first fit is above the identity: {later:?}");
+    assert!(later.windows(2).all(|w| w[0] < w[1]), "rising: {later:?}");
+}

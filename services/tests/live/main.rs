@@ -24,5 +24,6 @@ mod scene_capacity;
 mod security;
 mod settings_away;
 mod settings_persist;
+mod store_writes;
 mod user_counters;
 mod watched;

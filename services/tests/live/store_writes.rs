@@ -1,0 +1,72 @@
+//! The store's writer thread when SQLite refuses a write: here another
+//! connection holds the database's write lock past the writer's 5 s busy
+//! timeout. A deletion that failed is retried with the next command, and
+//! until it succeeds the deleted user is found by nobody — also after later
+//! saves commit (before, the next successful save made the old row visible
+//! again, and it stayed in the store).
+
+use crate::common;
+
+use common::simulate;
+use gazecal_service::persist::Persistence;
+use gazecal_service::store::{Store, StoredUser};
+use gazecal_simulator::Scenario;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+fn wait_until(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
+    let started = Instant::now();
+    while !done() {
+        assert!(started.elapsed() < limit, "{what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_deletion_refused_by_sqlite_is_retried_and_the_user_stays_deleted() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = simulate(dir.path(), "earlier.jsonl", Scenario::Meeting4, 31, 10.0);
+    let mut core = common::calibration_with_store(dir.path());
+    common::feed_calibration(&recording, &mut core, &mut |_| {}, true);
+    core.close_store();
+    let path = dir.path().join("store.sqlite");
+    let mut persist = Persistence::open(&path, 0o600, None, 1.0, Default::default()).unwrap();
+    let p2 = persist.load("p2").unwrap().expect("p2 is stored");
+    assert!(persist.load("p1").unwrap().is_some(), "p1 is stored");
+
+    // Another process's transaction holds the write lock.
+    let lock = rusqlite::Connection::open(&path).unwrap();
+    lock.execute_batch("BEGIN IMMEDIATE").unwrap();
+    persist.delete("p1");
+    wait_until("the deletion failed on the lock", Duration::from_secs(20), || {
+        persist.stats().failures.load(Ordering::Relaxed) > 0
+    });
+    lock.execute_batch("ROLLBACK").unwrap();
+    assert!(
+        persist.load("p1").unwrap().is_none(),
+        "deleted for the service at once"
+    );
+
+    // A later write commits, and the deletion with it.
+    let changed = StoredUser {
+        updated_unix_ms: p2.updated_unix_ms + 1,
+        ..StoredUser::clone(&p2)
+    };
+    assert!(persist.park(changed.clone()));
+    let reader = Store::open_read_only(&path).unwrap();
+    wait_until("p2's new state is written", Duration::from_secs(10), || {
+        reader.load("p2").unwrap().as_ref() == Some(&changed)
+    });
+    assert!(
+        persist.load("p1").unwrap().is_none(),
+        "the deleted row did not come back once the later save committed"
+    );
+    wait_until("the deletion is retried", Duration::from_secs(10), || {
+        reader.load("p1").unwrap().is_none()
+    });
+    persist.close();
+    let store = Store::open_read_only(&path).unwrap();
+    assert!(store.load("p1").unwrap().is_none());
+    assert_eq!(store.load("p2").unwrap(), Some(changed));
+    assert!(store.load("p3").unwrap().is_some(), "the others are kept");
+}
