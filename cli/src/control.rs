@@ -7,7 +7,9 @@
 
 use anyhow::{bail, Context, Result};
 use gazecal_clients::control::ControlClient;
-use gazecal_ipc_types::{ControlOp, ControlRequest, ControlResponse, Id, ModelCode, RejectReason, Status};
+use gazecal_ipc_types::{
+    ControlOp, ControlRequest, ControlResponse, Counter, Id, ModelCode, RejectReason, Status,
+};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -50,10 +52,14 @@ enum ControlCommand {
         #[arg(long)]
         json: bool,
     },
-    /// The service's input counters: samples received, and refused per reason.
+    /// The service's counters since it started: samples received and refused per reason,
+    /// and its work — corrected frames published (or not corrected, nobody subscribing),
+    /// refits done and failed, users resumed from and parked in the store, store commits
+    /// and failures, and messages dropped between its threads or in alignment.
     Stats {
         /// One JSON document on stdout: `{"prefix", "users", "received", "refused":
-        /// {reason: count}}` (every reason, zeros included).
+        /// {reason: count}, "counters": {counter: count}}` (every reason and counter, zeros
+        /// included; `counters` is null from a service built before 2026-12-14).
         #[arg(long)]
         json: bool,
     },
@@ -201,6 +207,14 @@ fn refused_json(r: &ControlResponse) -> serde_json::Map<String, serde_json::Valu
     RejectReason::ALL
         .iter()
         .map(|reason| (reason.name().to_owned(), r.rejected(*reason).into()))
+        .collect()
+}
+
+/// Every counter of a `Counters` answer, zeros included: `{counter: count}`.
+fn counters_json(r: &ControlResponse) -> serde_json::Map<String, serde_json::Value> {
+    Counter::ALL
+        .iter()
+        .map(|counter| (counter.name().to_owned(), r.counter(*counter).into()))
         .collect()
 }
 
@@ -357,18 +371,32 @@ impl Session {
 
     fn stats(&mut self, json: bool) -> Result<()> {
         let r = self.ask(ControlRequest::new(ControlOp::Stats))?;
+        // A service built before the op answers it "invalid request": shown without.
+        let counters = self
+            .client
+            .ask_while_busy(ControlRequest::new(ControlOp::Counters), self.timeout)
+            .with_context(|| format!("asking the service {:?} (Counters)", self.prefix))?;
+        let counters = (counters.status() == Ok(Status::Ok)).then_some(counters);
         if json {
             let doc = serde_json::json!({
                 "prefix": self.prefix,
                 "users": r.total,
                 "received": r.received,
                 "refused": refused_json(&r),
+                "counters": counters.as_ref().map(counters_json),
             });
             println!("{}", serde_json::to_string_pretty(&doc)?);
             return Ok(());
         }
         println!("service {:?}: {} user(s) served", self.prefix, r.total);
         println!("{}", crate::watch::input_line(Some(&r)));
+        if let Some(c) = &counters {
+            let cells: Vec<String> = Counter::ALL
+                .iter()
+                .map(|counter| format!("{} {}", counter.name(), c.counter(*counter)))
+                .collect();
+            println!("work: {}", cells.join(", "));
+        }
         Ok(())
     }
 

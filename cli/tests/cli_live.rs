@@ -571,6 +571,28 @@ fn control_reads_and_changes_a_running_service() {
         refused.contains_key("too_old") && refused.values().all(|n| n == 0),
         "{stats}"
     );
+    // The work counters: nobody subscribes to the corrected stream here, so
+    // every frame was served uncorrected; p1's fits are among the refits;
+    // nothing was dropped and no store was used.
+    let counters = stats["counters"].as_object().unwrap();
+    let count = |name: &str| {
+        counters[name]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{name}: {stats}"))
+    };
+    assert_eq!(counters.len(), gazecal_ipc_types::Counter::ALL.len(), "{stats}");
+    assert_eq!(count("published") + count("unwatched"), frames, "{stats}");
+    assert!(count("refits") >= p1["generation"].as_u64().unwrap(), "{stats}");
+    for name in [
+        "to_calibration_dropped",
+        "from_calibration_dropped",
+        "alignment_full",
+        "out_of_order",
+        "store_commits",
+        "store_failures",
+    ] {
+        assert_eq!(count(name), 0, "{name}: {stats}");
+    }
 
     let (status, stdout, stderr) = control(&prefix, &["reset", "p1"]);
     assert!(status.success(), "{stderr}");

@@ -314,7 +314,7 @@ fn control_request(r: &ControlRequest) {
     let model = ModelCode::from_code(r.model).expect("a valid request has a known model code");
     assert!(op == ControlOp::ForceModel || model == ModelCode::None);
     match op {
-        ControlOp::ListUsers | ControlOp::Stats => assert!(r.user == Id::EMPTY),
+        ControlOp::ListUsers | ControlOp::Stats | ControlOp::Counters => assert!(r.user == Id::EMPTY),
         ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::DeleteUser => {
             assert!(id_ok(&r.user))
         }

@@ -147,9 +147,9 @@ pub use error::{Field, PayloadError};
 pub use id::{Id, IdError, ID_LEN};
 pub use names::{qos, PrefixError, ServiceNames, DEFAULT_PREFIX, PROTOCOL_VERSION};
 pub use payload::{
-    Action, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, FieldLayout, GazeFrame,
-    ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetKind, TargetOp,
-    TargetUpdate, VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, GAZE_FLAG_BLINK,
-    MESSAGE_LEN, PARAM_BOUND, POSITION_BOUND, QUATERNION_NORM_TOLERANCE, REJECT_SLOTS, RESERVED_TARGET_ID,
-    USER_PAGE_LEN,
+    Action, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, Counter, FieldLayout,
+    GazeFrame, ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetKind,
+    TargetOp, TargetUpdate, VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED,
+    GAZE_FLAG_BLINK, MESSAGE_LEN, PARAM_BOUND, POSITION_BOUND, QUATERNION_NORM_TOLERANCE, REJECT_SLOTS,
+    RESERVED_TARGET_ID, USER_PAGE_LEN,
 };

@@ -265,6 +265,11 @@ codes! {
         /// service's configuration again, in memory and in the store. Their calibration
         /// samples and model are kept.
         ClearSettings = 8,
+        /// The service's work counters since it started, each [`Counter`] `i` in
+        /// `ControlResponse::rejects[i]` (read with `ControlResponse::counter`): what it
+        /// published, refitted, stored and dropped; `user` empty. Services built before
+        /// 2026-12-14 answer it "invalid request".
+        Counters = 9,
     }
 }
 
@@ -282,6 +287,7 @@ impl ControlOp {
             ControlOp::ListUsers
             | ControlOp::GetUser
             | ControlOp::Stats
+            | ControlOp::Counters
             | ControlOp::ForceModel
             | ControlOp::SetRefitPolicy
             | ControlOp::ClearSettings => true,
@@ -357,6 +363,75 @@ impl RejectReason {
 /// Entries of [`ControlResponse::rejects`]: room for reasons a later version adds.
 pub const REJECT_SLOTS: usize = 16;
 const _: () = assert!(RejectReason::ALL.len() <= REJECT_SLOTS);
+
+codes! {
+    /// A work counter of the service, answered by [`ControlOp::Counters`]: the code is the
+    /// counter's index in `ControlResponse::rejects`. Each counts since the service started.
+    pub enum Counter {
+        /// Corrected frames published (immediate and ordered serving).
+        Published = 0,
+        /// Frames of immediate serving not corrected because no process subscribed to the
+        /// corrected stream.
+        Unwatched = 1,
+        /// Messages for the calibration thread (frames, context, joins, control) dropped
+        /// because its queue was full.
+        ToCalibrationDropped = 2,
+        /// Messages of the calibration thread (parameters, ordered corrections, answers)
+        /// dropped because the IPC thread's queue was full.
+        FromCalibrationDropped = 3,
+        /// Refits that produced parameters.
+        Refits = 4,
+        /// Refits that failed (too little or degenerate data); the previous parameters stayed.
+        FailedRefits = 5,
+        /// Records dropped because their stream's alignment queue was full.
+        AlignmentFull = 6,
+        /// Records refused because their stream went back in time.
+        OutOfOrder = 7,
+        /// Records inconsistent with the session (e.g. an action on an unknown object).
+        SessionErrors = 8,
+        /// Users resumed from the calibration store.
+        Resumed = 9,
+        /// Stored calibrations that could not be read or resumed (the user started cold).
+        ResumeErrors = 10,
+        /// Users written to the store on leaving and freed from memory.
+        Parked = 11,
+        /// Control requests that waited for their user's first frame and were dropped.
+        ControlsDropped = 12,
+        /// Transactions the calibration store committed.
+        StoreCommits = 13,
+        /// Store writes (saves and deletions) that failed; each is retried.
+        StoreFailures = 14,
+    }
+}
+
+impl Counter {
+    /// The snake_case name used in tables and JSON (`published`, `refits`, …).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Counter::Published => "published",
+            Counter::Unwatched => "unwatched",
+            Counter::ToCalibrationDropped => "to_calibration_dropped",
+            Counter::FromCalibrationDropped => "from_calibration_dropped",
+            Counter::Refits => "refits",
+            Counter::FailedRefits => "failed_refits",
+            Counter::AlignmentFull => "alignment_full",
+            Counter::OutOfOrder => "out_of_order",
+            Counter::SessionErrors => "session_errors",
+            Counter::Resumed => "resumed",
+            Counter::ResumeErrors => "resume_errors",
+            Counter::Parked => "parked",
+            Counter::ControlsDropped => "controls_dropped",
+            Counter::StoreCommits => "store_commits",
+            Counter::StoreFailures => "store_failures",
+        }
+    }
+
+    /// Index of this counter in `ControlResponse::rejects` (its code).
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+}
+const _: () = assert!(Counter::ALL.len() <= REJECT_SLOTS);
 
 codes! {
     /// `ControlResponse::status`.
@@ -937,7 +1012,7 @@ impl ControlRequest {
         let op = self.op()?;
         let user = Field::new("user");
         match op {
-            ControlOp::ListUsers | ControlOp::Stats => empty_id(user, &self.user)?,
+            ControlOp::ListUsers | ControlOp::Stats | ControlOp::Counters => empty_id(user, &self.user)?,
             ControlOp::GetUser | ControlOp::ResetUser | ControlOp::ForceModel | ControlOp::DeleteUser => {
                 required_id(user, &self.user)?
             }
@@ -1026,6 +1101,11 @@ impl ControlResponse {
     /// `Stats`: the count of samples refused for `reason`.
     pub fn rejected(&self, reason: RejectReason) -> u64 {
         self.rejects[reason.index()]
+    }
+
+    /// `Counters`: the value of `counter`.
+    pub fn counter(&self, counter: Counter) -> u64 {
+        self.rejects[counter.index()]
     }
 
     /// Sets the message, cut at a character boundary to at most 128 bytes.

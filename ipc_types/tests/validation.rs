@@ -322,6 +322,19 @@ fn each_refusal_has_its_reason() {
     assert_eq!(names.len(), RejectReason::ALL.len());
     assert!(RejectReason::ALL.len() <= REJECT_SLOTS);
     assert_eq!(RejectReason::Throttled.name(), "throttled");
+
+    // The same for the counters of `ControlOp::Counters`.
+    for (i, c) in Counter::ALL.iter().enumerate() {
+        assert_eq!((c.code() as usize, c.index()), (i, i));
+        assert_eq!(Counter::from_code(i as u32), Some(*c));
+    }
+    let names: std::collections::HashSet<_> = Counter::ALL.iter().map(|c| c.name()).collect();
+    assert_eq!(names.len(), Counter::ALL.len());
+    assert!(Counter::ALL.len() <= REJECT_SLOTS);
+    let mut r = ControlResponse::reply(&ControlRequest::new(ControlOp::Counters), Status::Ok);
+    r.rejects[Counter::Refits.index()] = 7;
+    r.validate().unwrap();
+    assert_eq!(r.counter(Counter::Refits), 7);
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -624,7 +637,17 @@ fn control_request() {
         },
         "model",
     );
-    refused(ControlRequest { op: 9, ..get }, "op");
+    // Counters: no user.
+    assert_eq!(ControlOp::Counters.code(), 9);
+    ControlRequest::new(ControlOp::Counters).validate().unwrap();
+    refused(
+        ControlRequest {
+            op: ControlOp::Counters.code(),
+            ..get
+        },
+        "user",
+    );
+    refused(ControlRequest { op: 10, ..get }, "op");
     refused(
         ControlRequest {
             user: id("p1"),

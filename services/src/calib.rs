@@ -193,6 +193,14 @@ impl Calibration {
         self.stats
     }
 
+    /// The store's `(commits, failures)` so far, if this calibration keeps
+    /// users in one.
+    pub fn store_counts(&self) -> Option<(u64, u64)> {
+        use std::sync::atomic::Ordering::Relaxed;
+        let stats = self.persist.as_ref()?.stats();
+        Some((stats.commits.load(Relaxed), stats.failures.load(Relaxed)))
+    }
+
     /// Records waiting for alignment.
     pub fn pending(&self) -> usize {
         self.aligner.pending()

@@ -27,6 +27,7 @@ pub mod align;
 pub mod calib;
 pub mod config;
 pub mod convert;
+pub mod counters;
 pub mod doorbell;
 pub mod guard;
 pub mod hot;
@@ -87,16 +88,18 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let calib_stop = Arc::clone(&stop);
     let bell = Arc::new(doorbell::Doorbell::default());
     let calib_bell = Arc::clone(&bell);
+    let counters = Arc::new(counters::SharedCounters::default());
+    let calib_counters = Arc::clone(&counters);
     let calib = std::thread::Builder::new()
         .name(CALIB_THREAD.into())
         .spawn(move || {
             calib_config.background_priority.apply_or_warn();
             let mut state = calib::Calibration::with_store(calib_config, persist);
             let started = Instant::now();
-            let mut dropped = 0u64;
+            let dropped = std::cell::Cell::new(0u64);
             let mut send = |message| {
                 if outbound.push(message).is_err() {
-                    dropped += 1;
+                    dropped.set(dropped.get() + 1);
                 }
             };
             loop {
@@ -107,6 +110,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                     any = true;
                 }
                 state.tick(now, &mut send);
+                calib_counters.record_calibration(&state.stats(), state.store_counts(), dropped.get());
                 if calib_stop.load(Ordering::Relaxed) && inbound.is_empty() {
                     state.flush(&mut send);
                     state.close_store();
@@ -119,7 +123,7 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
                 }
             }
             let stats = state.stats();
-            tracing::info!(?stats, dropped, "calibration thread done");
+            tracing::info!(?stats, dropped = dropped.get(), "calibration thread done");
         })
         .context("cannot start the calibration thread")?;
     let result = hot::run(
@@ -127,8 +131,11 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
         &stop,
         &mut to_calib,
         &mut from_calib,
-        calib.thread(),
-        &bell,
+        hot::CalibLink {
+            thread: calib.thread(),
+            bell: &bell,
+            counters,
+        },
         known,
     );
     stop.store(true, Ordering::Relaxed);

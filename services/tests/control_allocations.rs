@@ -116,6 +116,7 @@ fn answering_control_requests_allocates_nothing() {
             request_id: 12,
             ..named(ControlOp::DeleteUser)
         },
+        ControlRequest::new(ControlOp::Counters),
     ];
     let mut answers = Vec::with_capacity(requests.len() + 1);
     let mut installed = None;
@@ -178,6 +179,7 @@ fn answering_control_requests_allocates_nothing() {
             Ok,
             Busy,
             Busy,
+            Ok,
             UnknownUser
         ]
     );

@@ -31,6 +31,7 @@ mod state;
 pub use state::{away_answer, Answer, ContextSample, HotState, Installed};
 
 use crate::config::{ServiceConfig, Serving, WakePolicy, DEFAULT_SPIN_US};
+use crate::counters::SharedCounters;
 use crate::doorbell::Doorbell;
 use crate::guard::{Rejects, WarnEvery};
 use crate::messages::{Inbound, Outbound};
@@ -52,6 +53,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunError, WaitSetRunResult};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::thread::Thread;
 use std::time::{Duration, Instant};
 
@@ -217,14 +219,24 @@ impl Ports {
 /// resumed them. Grows only when a user leaves, never per frame.
 pub type KnownParams = std::collections::HashMap<UserKey, ModelParams>;
 
+/// What the IPC thread shares with the calibration thread besides the
+/// two rings.
+pub struct CalibLink<'a> {
+    /// The calibration thread, woken through `bell`.
+    pub thread: &'a Thread,
+    /// Rung after messages were queued for the calibration thread.
+    pub bell: &'a Doorbell,
+    /// The calibration thread's counters, for `ControlOp::Counters`.
+    pub counters: Arc<SharedCounters>,
+}
+
 /// Runs the IPC thread until `stop` is set.
 pub fn run(
     config: &ServiceConfig,
     stop: &AtomicBool,
     to_calib: &mut rtrb::Producer<Inbound>,
     from_calib: &mut rtrb::Consumer<Outbound>,
-    calib_thread: &Thread,
-    calib_bell: &Doorbell,
+    calib: CalibLink<'_>,
     known: KnownParams,
 ) -> anyhow::Result<HotStats> {
     let names = ServiceNames::new(&config.prefix).context("service-name prefix")?;
@@ -237,7 +249,7 @@ pub fn run(
     for listener in &ports.listeners {
         guards.push(waitset.attach_notification(listener).context("attach listener")?);
     }
-    let mut state = HotState::new(config, known, to_calib);
+    let mut state = HotState::new(config, known, to_calib).with_counters(calib.counters);
     let limit = config.input.drain_per_round;
     // The start (`now_ns`) of the round that forwarded the oldest message
     // not yet announced to the calibration thread (see `RoundEnd::after`);
@@ -429,7 +441,7 @@ pub fn run(
             unrung_since_ns.map(|since| Duration::from_nanos(now_ns.saturating_sub(since))),
         );
         if end.ring {
-            calib_bell.ring(calib_thread);
+            calib.bell.ring(calib.thread);
             unrung_since_ns = None;
         }
         if work > 0 {

@@ -13,16 +13,18 @@ use super::answered::Answered;
 use super::{HotStats, KnownParams};
 use crate::calib::{corrected_frame, to_angles};
 use crate::config::{ServiceConfig, Serving};
+use crate::counters::SharedCounters;
 use crate::guard::{check_source_clock, SessionClock, Stream, UserGate, WarnEvery};
 use crate::messages::{Inbound, Outbound};
 use crate::registry::{Lookup, Registry, SlotRef, UserKey};
 use crate::scene::HotScene;
 use gazecal_engine::vfoa::VfoaThreshold;
 use gazecal_ipc_types::{
-    monotonic_ns, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, GazeFrame, Id,
-    ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetUpdate, VfoaKind,
-    Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, REJECT_SLOTS,
+    monotonic_ns, ActionEvent, ControlOp, ControlRequest, ControlResponse, CorrectedGaze, Counter, GazeFrame,
+    Id, ModelCode, ModelParams, Payload, RejectReason, SpeechEvent, Status, StreamCode, TargetUpdate,
+    VfoaKind, Watermark, CORRECTED_FLAG_BLINK, CORRECTED_FLAG_CALIBRATED, REJECT_SLOTS,
 };
+use std::sync::Arc;
 
 /// What the IPC thread keeps per slot: the parameters in use, the
 /// generation of the user holding the slot, the guard's state of that
@@ -134,6 +136,8 @@ pub struct HotState<'a> {
     /// Whether anyone subscribes to the corrected stream (see
     /// [`HotState::set_watched`]).
     watched: bool,
+    /// The calibration thread's counters (`ControlOp::Counters`).
+    counters: Arc<SharedCounters>,
 }
 
 /// A context payload: what the guard needs of it and how it is forwarded.
@@ -214,7 +218,15 @@ impl<'a> HotState<'a> {
             to_calib,
             forwarded: false,
             watched: true,
+            counters: Arc::default(),
         }
+    }
+
+    /// The same, answering `ControlOp::Counters` with the calibration
+    /// thread's counters as it copies them into `counters` (without, they
+    /// read 0).
+    pub fn with_counters(self, counters: Arc<SharedCounters>) -> Self {
+        HotState { counters, ..self }
     }
 
     /// What was received, refused, lost and published so far.
@@ -624,6 +636,19 @@ impl<'a> HotState<'a> {
                 r.total = self.registry.len() as u32;
                 r.received = self.stats.received;
                 r.rejects = *self.stats.rejects.counts();
+                r
+            }
+            ControlOp::Counters => {
+                let mut r = ControlResponse::reply(request, Status::Ok);
+                r.total = self.registry.len() as u32;
+                for counter in Counter::ALL {
+                    r.rejects[counter.index()] = match counter {
+                        Counter::Published => self.stats.published,
+                        Counter::Unwatched => self.stats.unwatched,
+                        Counter::ToCalibrationDropped => self.stats.ring_full,
+                        other => self.counters.get(*other),
+                    };
+                }
                 r
             }
             ControlOp::GetUser => match self.registry.get(request.user.as_bytes()) {
