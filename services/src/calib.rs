@@ -152,11 +152,12 @@ pub struct Calibration {
     /// Control requests for served users the session adapter has not seen
     /// yet (their frames still in alignment), in arrival order.
     deferred: Vec<ControlRequest>,
-    /// Users deleted in this run whom the session adapter did not know
-    /// then, with the generation of the identity published for them at the
-    /// delete: a cold calibration of theirs starts from it, so that their
-    /// generations go on rising for consumers that keep the highest (at
-    /// most [`MAX_DELETED_KEPT`]).
+    /// Users whose calibration is neither in memory nor stored but who
+    /// were published parameters in this run — deleted when the session
+    /// adapter did not know them, or left with nothing to store after a
+    /// delete — with the last generation published: a cold calibration of
+    /// theirs starts from it, so that their generations go on rising for
+    /// consumers that keep the highest (at most [`MAX_DELETED_KEPT`]).
     deleted: HashMap<String, u64>,
     stats: CalibStats,
     threshold: f64,
@@ -507,7 +508,12 @@ impl Calibration {
         let resumed = self.resume(name);
         match index {
             Some(i) => {
-                let cal = resumed.unwrap_or_else(|| Box::new(cold_calibration(&self.config, i)));
+                let cal = resumed.unwrap_or_else(|| {
+                    let mut cold = cold_calibration(&self.config, i);
+                    // On from what was published for them (see `deleted`).
+                    cold.generation = self.deleted.get(name).copied().unwrap_or(0);
+                    Box::new(cold)
+                });
                 if let Some(slot) = self.users.get_mut(i) {
                     *slot = Some(cal);
                 }
@@ -584,6 +590,20 @@ impl Calibration {
         let Some(Some(cal)) = self.users.get(index) else {
             return;
         };
+        if !cal.dirty
+            && cal.calibrator.set().is_empty()
+            && cal.calibrator.current().is_none()
+            && cal.settings == NO_SETTINGS
+        {
+            // Nothing to keep (e.g. deleted while served): not stored, and
+            // freed; their next generations go on from this one.
+            if cal.generation > 0 {
+                let generation = cal.generation;
+                self.remember_generation(name, generation);
+            }
+            self.users[index] = None;
+            return;
+        }
         let interner = self.adapter.interner();
         if persist.park(stored(name, cal, |id| interner.name(id))) {
             self.users[index] = None;
@@ -841,12 +861,7 @@ impl Calibration {
             // Something was published at `generation`: their first fit
             // must be above it.
             if last > 0 || served.is_some() {
-                if self.deleted.len() >= MAX_DELETED_KEPT && !self.deleted.contains_key(name) {
-                    if let Some(forgotten) = self.deleted.keys().next().cloned() {
-                        self.deleted.remove(&forgotten);
-                    }
-                }
-                self.deleted.insert(name.to_owned(), generation);
+                self.remember_generation(name, generation);
             }
             return;
         };
@@ -857,6 +872,17 @@ impl Calibration {
         if let Some(entry) = self.users.get_mut(index) {
             *entry = Some(Box::new(fresh));
         }
+    }
+
+    /// Keeps `generation` as the last published for `name`, whose
+    /// calibration is neither in memory nor stored (see `deleted`).
+    fn remember_generation(&mut self, name: &str, generation: u64) {
+        if self.deleted.len() >= MAX_DELETED_KEPT && !self.deleted.contains_key(name) {
+            if let Some(forgotten) = self.deleted.keys().next().cloned() {
+                self.deleted.remove(&forgotten);
+            }
+        }
+        self.deleted.insert(name.to_owned(), generation);
     }
 
     /// The highest parameter generation `name` was published with, as far

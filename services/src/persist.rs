@@ -15,21 +15,23 @@
 //!
 //! The writer thread gets batches through a bounded channel. When it is
 //! full (the disk is slower than the flushes), the batch is not sent and
-//! its users stay marked as changed for the next flush; a failed commit or
-//! deletion is retried with the next command, and nothing after it counts
-//! as committed until it succeeds. Users parked in a batch not yet committed
+//! its users stay marked as changed for the next flush. Saves and deletions
+//! pending together are written in one transaction; one that failed is
+//! retried with the next command, or after a second without one, and
+//! nothing after it counts as committed until it succeeds. Users parked in a batch not yet committed
 //! are kept in memory until it is, so a user returning at once is never
 //! resumed from an older state, and a deleted one never found again.
 
 use crate::priority::BackgroundPriority;
 use crate::store::{Store, StoreError, StoredRng, StoredUser};
 use gazecal_engine::EngineRng;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
+use std::time::Duration;
 
 /// Batches the writer may have queued.
 const QUEUE: usize = 16;
@@ -41,7 +43,7 @@ pub struct PersistStats {
     pub commits: AtomicU64,
     /// User states written.
     pub users_written: AtomicU64,
-    /// Commits and deletions that failed (retried with the next command).
+    /// Transactions that failed (retried with the next command, or a second later).
     pub failures: AtomicU64,
 }
 
@@ -225,32 +227,48 @@ impl Drop for Persistence {
     }
 }
 
-/// The writer thread: commits each batch (merged with any that failed
-/// before), deletes (again, those that failed before), and publishes the
-/// sequence number up to which everything is done.
+/// How soon the writer tries again what SQLite refused when no command
+/// comes meanwhile (an idle service sends none).
+const RETRY_EVERY: Duration = Duration::from_secs(1);
+
+/// The writer thread: writes each batch and deletion (merged with what
+/// failed before, in one transaction) and publishes the sequence number up
+/// to which everything is written.
 fn write_loop(store: &mut Store, rx: &Receiver<Command>, committed: &AtomicU64, stats: &PersistStats) {
     let mut pending = Pending::default();
-    while let Ok(command) = rx.recv() {
-        let seq = match command {
-            Command::Save(seq, users) => {
+    let mut last_seq = 0;
+    loop {
+        let command = if pending.is_empty() {
+            rx.recv().ok()
+        } else {
+            match rx.recv_timeout(RETRY_EVERY) {
+                Ok(command) => Some(command),
+                Err(RecvTimeoutError::Timeout) => None,
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+        };
+        match command {
+            Some(Command::Save(seq, users)) => {
                 for user in users {
                     // A later state of a user replaces their row: a deletion
                     // still to retry is overtaken by it.
-                    pending.deletes.retain(|id| *id != user.id);
+                    pending.deletes.remove(&user.id);
                     pending.saves.insert(user.id.clone(), user);
                 }
-                seq
+                last_seq = seq;
             }
-            Command::Delete(seq, id) => {
+            Some(Command::Delete(seq, id)) => {
                 pending.saves.remove(&id);
-                if !pending.deletes.contains(&id) {
-                    pending.deletes.push(id);
-                }
-                seq
+                pending.deletes.insert(id);
+                last_seq = seq;
             }
-        };
+            // Stopped, with nothing pending.
+            None if pending.is_empty() => break,
+            // Time to retry.
+            None => {}
+        }
         if pending.write(store, stats) {
-            committed.store(seq, Ordering::Release);
+            committed.store(last_seq, Ordering::Release);
         }
     }
     if !pending.write(store, stats) {
@@ -263,43 +281,44 @@ fn write_loop(store: &mut Store, rx: &Receiver<Command>, committed: &AtomicU64, 
 }
 
 /// What the writer has still to write: states to save and users to
-/// delete, kept from a failed attempt for the next.
+/// delete, kept from a failed attempt for the next. A user is never in both.
 #[derive(Default)]
 struct Pending {
     saves: HashMap<String, Arc<StoredUser>>,
-    deletes: Vec<String>,
+    deletes: HashSet<String>,
 }
 
 impl Pending {
-    /// Writes what is pending; true when nothing is left.
+    fn is_empty(&self) -> bool {
+        self.saves.is_empty() && self.deletes.is_empty()
+    }
+
+    /// Writes what is pending in one transaction; true when nothing is left.
     fn write(&mut self, store: &mut Store, stats: &PersistStats) -> bool {
-        if !self.saves.is_empty() {
-            match store.save(self.saves.values().map(|u| &**u)) {
-                Ok(()) => {
-                    stats.commits.fetch_add(1, Ordering::Relaxed);
-                    stats
-                        .users_written
-                        .fetch_add(self.saves.len() as u64, Ordering::Relaxed);
-                    self.saves.clear();
-                }
-                Err(e) => {
-                    stats.failures.fetch_add(1, Ordering::Relaxed);
-                    tracing::error!(
-                        users = self.saves.len(),
-                        "saving calibrations failed (will retry): {e}"
-                    );
-                }
-            }
+        if self.is_empty() {
+            return true;
         }
-        self.deletes.retain(|id| match store.delete(id) {
-            Ok(_) => false,
-            Err(e) => {
-                stats.failures.fetch_add(1, Ordering::Relaxed);
-                tracing::error!(user = id, "deleting a calibration failed (will retry): {e}");
+        let users = self.saves.values().map(|u| &**u);
+        match store.write(users, self.deletes.iter().map(String::as_str)) {
+            Ok(()) => {
+                stats.commits.fetch_add(1, Ordering::Relaxed);
+                stats
+                    .users_written
+                    .fetch_add(self.saves.len() as u64, Ordering::Relaxed);
+                self.saves.clear();
+                self.deletes.clear();
                 true
             }
-        });
-        self.saves.is_empty() && self.deletes.is_empty()
+            Err(e) => {
+                stats.failures.fetch_add(1, Ordering::Relaxed);
+                tracing::error!(
+                    users = self.saves.len(),
+                    deletions = self.deletes.len(),
+                    "writing the calibration store failed (will retry): {e}"
+                );
+                false
+            }
+        }
     }
 }
 

@@ -414,6 +414,17 @@ impl Store {
 
     /// Writes `users` in one transaction: all of them or, on error, none.
     pub fn save<'a>(&mut self, users: impl IntoIterator<Item = &'a StoredUser>) -> Result<(), StoreError> {
+        self.write(users, std::iter::empty())
+    }
+
+    /// Writes `users` and deletes the users `deleted` in one transaction:
+    /// all of it or, on error, nothing (one wait for a lock held elsewhere,
+    /// not one per statement). A user should not be in both.
+    pub fn write<'a>(
+        &mut self,
+        users: impl IntoIterator<Item = &'a StoredUser>,
+        deleted: impl IntoIterator<Item = &'a str>,
+    ) -> Result<(), StoreError> {
         let path = self.path.clone();
         let sql = |source| StoreError::Sqlite {
             path: path.clone(),
@@ -452,6 +463,12 @@ impl Store {
                         blob
                     ])
                     .map_err(sql)?;
+            }
+            let mut delete = tx
+                .prepare_cached("DELETE FROM users WHERE id = ?1")
+                .map_err(sql)?;
+            for id in deleted {
+                delete.execute(params![id]).map_err(sql)?;
             }
         }
         tx.commit().map_err(sql)

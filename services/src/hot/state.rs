@@ -480,6 +480,19 @@ impl<'a> HotState<'a> {
     pub fn install(&mut self, message: Outbound) -> Installed {
         match message {
             Outbound::Params { slot, params } => {
+                // What the user returns with is never older than this (an
+                // expiry since may have put an older model there, e.g. the
+                // one a delete or reset just replaced). No allocation: an
+                // entry is only replaced or removed.
+                if let Some(held) = self.known.get_mut(params.user.as_bytes()) {
+                    if held.generation < params.generation {
+                        if params.model == ModelCode::None.code() {
+                            self.known.remove(params.user.as_bytes());
+                        } else {
+                            *held = ModelParams { t_fit: 0.0, ..params };
+                        }
+                    }
+                }
                 let state = &mut self.slots[slot.index as usize];
                 // A slot that changed hands since keeps its holder's; the
                 // parameters are the user's all the same, for the stream.

@@ -160,6 +160,29 @@ fn a_user_parked_in_this_run_is_withdrawn_and_goes_on_from_there() {
 }
 
 #[test]
+fn a_user_deleted_while_served_is_not_stored_on_leaving_and_returns_above_the_identity() {
+    let dir = tempfile::tempdir().unwrap();
+    let p1 = Id::new("p1").unwrap();
+    let (mut core, slot, last) = calibrated(dir.path(), p1);
+    handle(&mut core, Inbound::Control(delete(p1)), p1);
+    assert!(handle(&mut core, Inbound::Left { slot, user: p1 }, p1).is_empty());
+    assert_eq!(core.generation_in_memory("p1"), None, "freed");
+    let sent = handle(&mut core, Inbound::Joined { slot, user: p1 }, p1);
+    match sent.as_slice() {
+        [Sent::Params(to, params)] => {
+            assert_eq!(*to, slot);
+            assert_identity(params, p1, last + 1);
+        }
+        other => panic!("p1 joins cold, on from the identity: {other:?}"),
+    }
+    assert!(handle(&mut core, Inbound::Left { slot, user: p1 }, p1).is_empty());
+    core.close_store();
+    let store = Store::open_read_only(&dir.path().join("store.sqlite")).unwrap();
+    assert!(store.load("p1").unwrap().is_none(), "nothing of p1 is stored");
+    assert!(store.load("p2").unwrap().is_some(), "the others are");
+}
+
+#[test]
 fn a_served_user_is_given_the_identity_in_their_slot() {
     let dir = tempfile::tempdir().unwrap();
     let p1 = Id::new("p1").unwrap();
@@ -301,8 +324,9 @@ fn the_ipc_thread_serves_a_withdrawn_model_to_nobody() {
         Id::new("p2").unwrap(),
         Id::new("p3").unwrap(),
     );
+    let p4 = Id::new("p4").unwrap();
     let mut known = KnownParams::new();
-    for params in [fitted(p1, 5), fitted(p2, 7), fitted(p3, 9)] {
+    for params in [fitted(p1, 5), fitted(p2, 7), fitted(p3, 9), fitted(p4, 3)] {
         known.insert(*params.user.as_bytes(), params);
     }
     let mut state = HotState::new(&config, known, &mut to_calib);
@@ -353,6 +377,30 @@ fn the_ipc_thread_serves_a_withdrawn_model_to_nobody() {
     assert_eq!(
         calibrated(state.frame(still(p3, 0.1, 2), monotonic_ns(), 0.1)),
         (true, 9)
+    );
+
+    // The identity for a slot p4 no longer holds (they expired since, and
+    // their model went back among those users return with): still
+    // published, and p4 returns without the model it replaced.
+    let gone = gazecal_service::registry::SlotRef {
+        index: 63,
+        generation: 99,
+    };
+    let identity = ModelParams {
+        generation: 4,
+        ..ModelParams::identity(p4)
+    };
+    match state.install(Outbound::Params {
+        slot: gone,
+        params: identity,
+    }) {
+        Installed::Params(published) => assert_eq!(published, identity),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        calibrated(state.frame(still(p4, 0.1, 1), monotonic_ns(), 0.1)),
+        (false, 0),
+        "p4 joins without the model the identity replaced"
     );
 }
 

@@ -1,14 +1,15 @@
 //! The store's writer thread when SQLite refuses a write: here another
 //! connection holds the database's write lock past the writer's 5 s busy
-//! timeout. A deletion that failed is retried with the next command, and
-//! until it succeeds the deleted user is found by nobody — also after later
-//! saves commit (before, the next successful save made the old row visible
-//! again, and it stayed in the store).
+//! timeout. A deletion that failed is retried (a second later if no command
+//! comes), and until it succeeds the deleted user is found by nobody, also
+//! after later saves commit (before, it was not retried, and the next
+//! successful save made the old row visible again).
 
 use crate::common;
 
 use common::simulate;
 use gazecal_service::persist::Persistence;
+use gazecal_service::priority::BackgroundPriority;
 use gazecal_service::store::{Store, StoredUser};
 use gazecal_simulator::Scenario;
 use std::sync::atomic::Ordering;
@@ -30,7 +31,9 @@ fn a_deletion_refused_by_sqlite_is_retried_and_the_user_stays_deleted() {
     common::feed_calibration(&recording, &mut core, &mut |_| {}, true);
     core.close_store();
     let path = dir.path().join("store.sqlite");
-    let mut persist = Persistence::open(&path, 0o600, None, 1.0, Default::default()).unwrap();
+    // The writer at normal priority: at the default (idle) a loaded machine
+    // could starve it past the waits below.
+    let mut persist = Persistence::open(&path, 0o600, None, 1.0, BackgroundPriority::Normal).unwrap();
     let p2 = persist.load("p2").unwrap().expect("p2 is stored");
     assert!(persist.load("p1").unwrap().is_some(), "p1 is stored");
 
@@ -46,6 +49,11 @@ fn a_deletion_refused_by_sqlite_is_retried_and_the_user_stays_deleted() {
         persist.load("p1").unwrap().is_none(),
         "deleted for the service at once"
     );
+    // Retried without waiting for another command (an idle service sends none).
+    let reader = Store::open_read_only(&path).unwrap();
+    wait_until("the deletion is retried", Duration::from_secs(10), || {
+        reader.load("p1").unwrap().is_none()
+    });
 
     // A later write commits, and the deletion with it.
     let changed = StoredUser {
@@ -53,7 +61,6 @@ fn a_deletion_refused_by_sqlite_is_retried_and_the_user_stays_deleted() {
         ..StoredUser::clone(&p2)
     };
     assert!(persist.park(changed.clone()));
-    let reader = Store::open_read_only(&path).unwrap();
     wait_until("p2's new state is written", Duration::from_secs(10), || {
         reader.load("p2").unwrap().as_ref() == Some(&changed)
     });
@@ -61,9 +68,7 @@ fn a_deletion_refused_by_sqlite_is_retried_and_the_user_stays_deleted() {
         persist.load("p1").unwrap().is_none(),
         "the deleted row did not come back once the later save committed"
     );
-    wait_until("the deletion is retried", Duration::from_secs(10), || {
-        reader.load("p1").unwrap().is_none()
-    });
+    assert!(reader.load("p1").unwrap().is_none());
     persist.close();
     let store = Store::open_read_only(&path).unwrap();
     assert!(store.load("p1").unwrap().is_none());
