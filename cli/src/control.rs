@@ -59,7 +59,8 @@ enum ControlCommand {
     Stats {
         /// One JSON document on stdout: `{"prefix", "users", "received", "refused":
         /// {reason: count}, "counters": {counter: count}}` (every reason and counter, zeros
-        /// included; `counters` is null from a service built before 2026-12-14).
+        /// included; `counters` is null from a service built before 2026-12-14, which counts
+        /// the question as one refused control request).
         #[arg(long)]
         json: bool,
     },

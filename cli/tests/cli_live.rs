@@ -574,6 +574,20 @@ fn control_reads_and_changes_a_running_service() {
     // The work counters: nobody subscribes to the corrected stream here, so
     // every frame was served uncorrected; p1's fits are among the refits;
     // nothing was dropped and no store was used.
+    // The calibration thread's counters are copied as it works through its
+    // backlog (at SCHED_IDLE): waited for, as its parameters are above.
+    let started = Instant::now();
+    let stats = loop {
+        let stats = control_json(&prefix, &["stats"]);
+        if stats["counters"]["refits"].as_u64() >= p1["generation"].as_u64() {
+            break stats;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "fewer refits than p1's generation: {stats} {p1}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
     let counters = stats["counters"].as_object().unwrap();
     let count = |name: &str| {
         counters[name]
@@ -582,7 +596,6 @@ fn control_reads_and_changes_a_running_service() {
     };
     assert_eq!(counters.len(), gazecal_ipc_types::Counter::ALL.len(), "{stats}");
     assert_eq!(count("published") + count("unwatched"), frames, "{stats}");
-    assert!(count("refits") >= p1["generation"].as_u64().unwrap(), "{stats}");
     for name in [
         "to_calibration_dropped",
         "from_calibration_dropped",

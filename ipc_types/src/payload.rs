@@ -373,8 +373,9 @@ codes! {
         /// Frames of immediate serving not corrected because no process subscribed to the
         /// corrected stream.
         Unwatched = 1,
-        /// Messages for the calibration thread (frames, context, joins, control) dropped
-        /// because its queue was full.
+        /// Messages for the calibration thread (frames, context, joins and leaves) dropped
+        /// because its queue was full (a control request finding it full is answered busy
+        /// instead).
         ToCalibrationDropped = 2,
         /// Messages of the calibration thread (parameters, ordered corrections, answers)
         /// dropped because the IPC thread's queue was full.

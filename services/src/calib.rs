@@ -126,6 +126,21 @@ struct UserCalibration {
     settings: StoredSettings,
     /// Changed since last written to the store.
     dirty: bool,
+    /// Deleted in this run (the cold state that replaced the deleted one):
+    /// not written to the store while it holds nothing (see [`is_empty`]).
+    ///
+    /// [`is_empty`]: UserCalibration::is_empty
+    forgotten: bool,
+}
+
+impl UserCalibration {
+    /// No sample, no fit and no setting: nothing a store row would keep
+    /// but the id and generation.
+    fn is_empty(&self) -> bool {
+        self.calibrator.set().is_empty()
+            && self.calibrator.current().is_none()
+            && self.settings == NO_SETTINGS
+    }
 }
 
 /// The calibration thread's state (see the module doc).
@@ -422,11 +437,9 @@ impl Calibration {
         }
     }
 
-    /// Sends the changed users (`all`: every user in memory with something
-    /// to keep) to the store. A user with no sample, no fit and no setting
-    /// who is not changed is not written even then: nothing of theirs is
-    /// lost, and a user deleted in this run (kept cold in memory) is not
-    /// stored again.
+    /// Sends the changed users (`all`: every user in memory) to the store;
+    /// not, even then, a user deleted in this run (kept cold in memory) who
+    /// has nothing to keep since: they would be stored again.
     fn save_changed(&mut self, all: bool) {
         let Some(persist) = &mut self.persist else { return };
         let interner = self.adapter.interner();
@@ -434,10 +447,7 @@ impl Calibration {
         let mut indices = Vec::new();
         for (index, cal) in self.users.iter().enumerate() {
             let Some(cal) = cal else { continue };
-            let empty = cal.calibrator.set().is_empty()
-                && cal.calibrator.current().is_none()
-                && cal.settings == NO_SETTINGS;
-            if cal.dirty || (all && !empty) {
+            if cal.dirty || (all && !(cal.forgotten && cal.is_empty())) {
                 let name = self.names.get(index).map_or("", String::as_str);
                 batch.push(std::sync::Arc::new(stored(name, cal, |id| interner.name(id))));
                 indices.push(index);
@@ -510,8 +520,12 @@ impl Calibration {
             Some(i) => {
                 let cal = resumed.unwrap_or_else(|| {
                     let mut cold = cold_calibration(&self.config, i);
-                    // On from what was published for them (see `deleted`).
-                    cold.generation = self.deleted.get(name).copied().unwrap_or(0);
+                    // On from what was published for them (see `deleted`),
+                    // and still not to be stored while they bring nothing.
+                    if let Some(&generation) = self.deleted.get(name) {
+                        cold.generation = generation;
+                        cold.forgotten = true;
+                    }
                     Box::new(cold)
                 });
                 if let Some(slot) = self.users.get_mut(i) {
@@ -578,6 +592,7 @@ impl Calibration {
             fitted_at: 0.0,
             settings,
             dirty: false,
+            forgotten: false,
         }))
     }
 
@@ -590,13 +605,13 @@ impl Calibration {
         let Some(Some(cal)) = self.users.get(index) else {
             return;
         };
-        if !cal.dirty
-            && cal.calibrator.set().is_empty()
-            && cal.calibrator.current().is_none()
-            && cal.settings == NO_SETTINGS
-        {
-            // Nothing to keep (e.g. deleted while served): not stored, and
-            // freed; their next generations go on from this one.
+        let forgotten = cal.forgotten && !cal.dirty && cal.is_empty();
+        // Deleted in this run, nothing to keep since, and nothing of theirs
+        // in the store, written or on its way (else that older state would
+        // be resumed: written anew below): freed without a row, so that
+        // their id does not come back; their next generations go on from
+        // this one.
+        if forgotten && matches!(persist.load(name), Ok(None)) {
             if cal.generation > 0 {
                 let generation = cal.generation;
                 self.remember_generation(name, generation);
@@ -869,6 +884,7 @@ impl Calibration {
         fresh.generation = generation;
         // Not dirty: nothing is stored until they give new samples.
         fresh.dirty = false;
+        fresh.forgotten = true;
         if let Some(entry) = self.users.get_mut(index) {
             *entry = Some(Box::new(fresh));
         }
@@ -977,6 +993,7 @@ fn cold_calibration(config: &ServiceConfig, index: usize) -> UserCalibration {
         fitted_at: 0.0,
         settings: NO_SETTINGS,
         dirty: false,
+        forgotten: false,
     }
 }
 
@@ -1069,8 +1086,10 @@ impl SessionSink for Sink<'_> {
         } else if let (Some(&generation), Some(Some(cal))) =
             (self.deleted.get(name), self.users.get_mut(user))
         {
-            // Deleted earlier in this run: on from the identity published then.
+            // Deleted earlier in this run: on from the identity published
+            // then, and not stored while they bring nothing.
             cal.generation = cal.generation.max(generation);
+            cal.forgotten = true;
         }
     }
 

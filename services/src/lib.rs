@@ -57,6 +57,10 @@ pub const CALIB_THREAD: &str = "gazecal-calib";
 /// (`tick`: expiry, store flushes).
 const TICK_EVERY: Duration = Duration::from_millis(20);
 
+/// Messages the calibration thread handles in a row before it copies its
+/// counters again (it does at the end of each round too).
+const COUNTERS_EVERY: u32 = 64;
+
 /// Runs the service until `stop` is set; returns once both threads ended.
 pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
     let persist = if config.store.enabled {
@@ -105,9 +109,19 @@ pub fn run(config: ServiceConfig, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             loop {
                 let now = started.elapsed().as_secs_f64();
                 let mut any = false;
+                let mut handled = 0u32;
                 while let Ok(message) = inbound.pop() {
                     state.handle(message, now, &mut send);
                     any = true;
+                    handled += 1;
+                    // A long backlog does not hide the counters meanwhile.
+                    if handled.is_multiple_of(COUNTERS_EVERY) {
+                        calib_counters.record_calibration(
+                            &state.stats(),
+                            state.store_counts(),
+                            dropped.get(),
+                        );
+                    }
                 }
                 state.tick(now, &mut send);
                 calib_counters.record_calibration(&state.stats(), state.store_counts(), dropped.get());

@@ -248,24 +248,16 @@ fn write_loop(store: &mut Store, rx: &Receiver<Command>, committed: &AtomicU64, 
             }
         };
         match command {
-            Some(Command::Save(seq, users)) => {
-                for user in users {
-                    // A later state of a user replaces their row: a deletion
-                    // still to retry is overtaken by it.
-                    pending.deletes.remove(&user.id);
-                    pending.saves.insert(user.id.clone(), user);
-                }
-                last_seq = seq;
-            }
-            Some(Command::Delete(seq, id)) => {
-                pending.saves.remove(&id);
-                pending.deletes.insert(id);
-                last_seq = seq;
-            }
+            Some(command) => last_seq = pending.add(command),
             // Stopped, with nothing pending.
             None if pending.is_empty() => break,
             // Time to retry.
             None => {}
+        }
+        // Everything queued meanwhile goes into the same transaction: one
+        // attempt (and one wait for a lock held elsewhere) for all of it.
+        while let Ok(command) = rx.try_recv() {
+            last_seq = pending.add(command);
         }
         if pending.write(store, stats) {
             committed.store(last_seq, Ordering::Release);
@@ -286,11 +278,38 @@ fn write_loop(store: &mut Store, rx: &Receiver<Command>, committed: &AtomicU64, 
 struct Pending {
     saves: HashMap<String, Arc<StoredUser>>,
     deletes: HashSet<String>,
+    /// Attempts that failed since the last success (logged at the first
+    /// and then every [`LOG_FAILURE_EVERY`]th).
+    failed: u64,
 }
+
+/// Failed attempts in a row between two error lines (one a second while
+/// retrying: a minute).
+const LOG_FAILURE_EVERY: u64 = 60;
 
 impl Pending {
     fn is_empty(&self) -> bool {
         self.saves.is_empty() && self.deletes.is_empty()
+    }
+
+    /// Takes in a command; its sequence number.
+    fn add(&mut self, command: Command) -> u64 {
+        match command {
+            Command::Save(seq, users) => {
+                for user in users {
+                    // A later state of a user replaces their row: a deletion
+                    // still to retry is overtaken by it.
+                    self.deletes.remove(&user.id);
+                    self.saves.insert(user.id.clone(), user);
+                }
+                seq
+            }
+            Command::Delete(seq, id) => {
+                self.saves.remove(&id);
+                self.deletes.insert(id);
+                seq
+            }
+        }
     }
 
     /// Writes what is pending in one transaction; true when nothing is left.
@@ -307,15 +326,26 @@ impl Pending {
                     .fetch_add(self.saves.len() as u64, Ordering::Relaxed);
                 self.saves.clear();
                 self.deletes.clear();
+                if self.failed > 0 {
+                    tracing::info!(
+                        attempts = self.failed + 1,
+                        "the calibration store is written again"
+                    );
+                }
+                self.failed = 0;
                 true
             }
             Err(e) => {
                 stats.failures.fetch_add(1, Ordering::Relaxed);
-                tracing::error!(
-                    users = self.saves.len(),
-                    deletions = self.deletes.len(),
-                    "writing the calibration store failed (will retry): {e}"
-                );
+                self.failed += 1;
+                if self.failed % LOG_FAILURE_EVERY == 1 {
+                    tracing::error!(
+                        users = self.saves.len(),
+                        deletions = self.deletes.len(),
+                        failed_in_a_row = self.failed,
+                        "writing the calibration store failed (retried every second): {e}"
+                    );
+                }
                 false
             }
         }

@@ -75,3 +75,73 @@ fn a_deletion_refused_by_sqlite_is_retried_and_the_user_stays_deleted() {
     assert_eq!(store.load("p2").unwrap(), Some(changed));
     assert!(store.load("p3").unwrap().is_some(), "the others are kept");
 }
+
+/// A reset user whose reset the writer has not written yet (another
+/// connection holds the lock) leaves and comes back: they come back reset,
+/// not with the stored model from before the reset (the flush that took
+/// their reset marked them unchanged, and their leaving must not drop them
+/// as if the store had nothing of theirs).
+#[test]
+fn a_reset_not_yet_written_outlasts_leaving_and_coming_back() {
+    use gazecal_ipc_types::{ControlOp, ControlRequest, Id, ModelCode, ModelParams};
+    use gazecal_service::messages::{Inbound, Outbound};
+
+    let dir = tempfile::tempdir().unwrap();
+    let recording = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 20.0);
+    let p1 = Id::new("p1").unwrap();
+    let mut core = common::calibration_with_store(dir.path());
+    let mut last = None;
+    common::feed_calibration(
+        &recording,
+        &mut core,
+        &mut |o| {
+            if let Outbound::Params { slot, params } = o {
+                if params.user == p1 {
+                    last = Some((slot, params));
+                }
+            }
+        },
+        true,
+    );
+    let (slot, fitted) = last.expect("p1's parameters were published");
+    assert_ne!(fitted.model, ModelCode::None.code(), "p1 is calibrated");
+    let path = dir.path().join("store.sqlite");
+    let reader = Store::open_read_only(&path).unwrap();
+    wait_until("p1's model is in the file", Duration::from_secs(20), || {
+        reader.load("p1").unwrap().is_some_and(|s| s.fit.is_some())
+    });
+
+    let lock = rusqlite::Connection::open(&path).unwrap();
+    lock.execute_batch("BEGIN IMMEDIATE").unwrap();
+    let mut sent = Vec::new();
+    let mut out = |o| {
+        if let Outbound::Params { params, .. } = o {
+            if params.user == p1 {
+                sent.push(params);
+            }
+        }
+    };
+    let reset = ControlRequest {
+        user: p1,
+        ..ControlRequest::new(ControlOp::ResetUser)
+    };
+    core.handle(Inbound::Control(reset), 100.0, &mut out);
+    // Long enough after for a flush: it takes the reset, and the writer waits.
+    core.tick(200.0, &mut out);
+    core.handle(Inbound::Left { slot, user: p1 }, 201.0, &mut out);
+    core.handle(Inbound::Joined { slot, user: p1 }, 202.0, &mut out);
+    lock.execute_batch("ROLLBACK").unwrap();
+    let identity = ModelParams {
+        generation: fitted.generation + 1,
+        ..ModelParams::identity(p1)
+    };
+    assert_eq!(sent, [identity, identity], "reset, and back reset: {sent:?}");
+    core.close_store();
+    let row = Store::open_read_only(&path)
+        .unwrap()
+        .load("p1")
+        .unwrap()
+        .expect("p1 stays stored");
+    assert!(row.fit.is_none() && row.samples.is_empty(), "stored reset");
+    assert_eq!(row.generation, fitted.generation + 1);
+}
