@@ -606,11 +606,12 @@ impl Calibration {
             return;
         };
         let forgotten = cal.forgotten && !cal.dirty && cal.is_empty();
-        // Deleted in this run, nothing to keep since, and nothing of theirs
-        // in the store, written or on its way (else that older state would
-        // be resumed: written anew below): freed without a row, so that
-        // their id does not come back; their next generations go on from
-        // this one.
+        // Deleted in this run, nothing to keep since, and no row of theirs
+        // in the store or being parked there (`Persistence::load`; else that
+        // older state would be resumed: written anew below; a periodic save
+        // still on its way writes this same empty state): freed without a
+        // row, so that their id does not come back; their next generations
+        // go on from this one.
         if forgotten && matches!(persist.load(name), Ok(None)) {
             if cal.generation > 0 {
                 let generation = cal.generation;
@@ -736,9 +737,9 @@ impl Calibration {
             let Some(Some(cal)) = self.users.get_mut(index) else {
                 continue;
             };
-            cal.dirty = true;
             match op {
                 ControlOp::ResetUser => {
+                    cal.dirty = true;
                     cal.calibrator.reset();
                     cal.generation += 1;
                     cal.fitted_at = 0.0;
@@ -748,8 +749,12 @@ impl Calibration {
                     }
                 }
                 ControlOp::ForceModel | ControlOp::SetRefitPolicy | ControlOp::ClearSettings => {
+                    let before = cal.settings;
                     change_settings(&mut cal.settings, request, op);
                     apply_settings(cal, self.config.online);
+                    // Unchanged (e.g. a clear for every user reaching one
+                    // with nothing set): nothing to write.
+                    cal.dirty |= cal.settings != before;
                 }
                 _ => {}
             }
@@ -782,9 +787,10 @@ impl Calibration {
         }
         let online = self.config.online;
         if let Some(cal) = self.calibration_of_mut(name) {
+            let before = cal.settings;
             change_settings(&mut cal.settings, request, op);
             apply_settings(cal, online);
-            cal.dirty = true;
+            cal.dirty |= cal.settings != before;
             return Status::Ok;
         }
         let Some(persist) = self.persist.as_mut() else {
@@ -882,7 +888,8 @@ impl Calibration {
         };
         let mut fresh = cold_calibration(&self.config, index);
         fresh.generation = generation;
-        // Not dirty: nothing is stored until they give new samples.
+        // Not dirty: nothing is stored until they give new samples, are
+        // given a setting or are reset.
         fresh.dirty = false;
         fresh.forgotten = true;
         if let Some(entry) = self.users.get_mut(index) {

@@ -1,5 +1,6 @@
 //! The service's work counters (`ControlOp::Counters`): the calibration
-//! thread copies its own into [`SharedCounters`] after each round of work,
+//! thread copies its own into [`SharedCounters`] after each round of work
+//! (and every 64 messages within one),
 //! and the IPC thread answers a request at once from them and its own, so
 //! that asking never waits for a refit and never touches the calibration
 //! thread's state.

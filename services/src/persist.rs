@@ -131,7 +131,10 @@ impl Persistence {
 
     /// Notes that a periodic flush happened at `now`.
     pub fn flushed(&mut self, now: f64) {
-        self.last_flush = now;
+        // The final flush (at `now` = ∞) must not stop every later one.
+        if now.is_finite() {
+            self.last_flush = now;
+        }
     }
 
     /// Queues a batch; false when the writer is backed up (nothing sent:
@@ -279,12 +282,13 @@ struct Pending {
     saves: HashMap<String, Arc<StoredUser>>,
     deletes: HashSet<String>,
     /// Attempts that failed since the last success (logged at the first
-    /// and then every [`LOG_FAILURE_EVERY`]th).
+    /// and then at every [`LOG_FAILURE_EVERY`]th).
     failed: u64,
 }
 
-/// Failed attempts in a row between two error lines (one a second while
-/// retrying: a minute).
+/// Failed attempts in a row between two error lines (an attempt a second
+/// while nothing else comes and a write fails at once: a minute; a lock held
+/// elsewhere makes each attempt wait 5 s first).
 const LOG_FAILURE_EVERY: u64 = 60;
 
 impl Pending {

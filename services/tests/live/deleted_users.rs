@@ -165,6 +165,9 @@ fn a_user_deleted_while_served_is_not_stored_on_leaving_and_returns_above_the_id
     let p1 = Id::new("p1").unwrap();
     let (mut core, slot, last) = calibrated(dir.path(), p1);
     handle(&mut core, Inbound::Control(delete(p1)), p1);
+    // A clear for every user changes nothing of p1's: not a change to store.
+    let clear_all = ControlRequest::new(ControlOp::ClearSettings);
+    handle(&mut core, Inbound::Control(clear_all), p1);
     assert!(handle(&mut core, Inbound::Left { slot, user: p1 }, p1).is_empty());
     assert_eq!(core.generation_in_memory("p1"), None, "freed");
     let sent = handle(&mut core, Inbound::Joined { slot, user: p1 }, p1);

@@ -89,7 +89,13 @@ fn a_reset_not_yet_written_outlasts_leaving_and_coming_back() {
     let dir = tempfile::tempdir().unwrap();
     let recording = simulate(dir.path(), "first.jsonl", Scenario::Meeting4, 21, 20.0);
     let p1 = Id::new("p1").unwrap();
-    let mut core = common::calibration_with_store(dir.path());
+    let path = dir.path().join("store.sqlite");
+    // The writer at normal priority, as above.
+    let persist = Persistence::open(&path, 0o600, None, 1.0, BackgroundPriority::Normal).unwrap();
+    let mut core = gazecal_service::calib::Calibration::with_store(
+        gazecal_service::ServiceConfig::default(),
+        Some(persist),
+    );
     let mut last = None;
     common::feed_calibration(
         &recording,
@@ -105,7 +111,6 @@ fn a_reset_not_yet_written_outlasts_leaving_and_coming_back() {
     );
     let (slot, fitted) = last.expect("p1's parameters were published");
     assert_ne!(fitted.model, ModelCode::None.code(), "p1 is calibrated");
-    let path = dir.path().join("store.sqlite");
     let reader = Store::open_read_only(&path).unwrap();
     wait_until("p1's model is in the file", Duration::from_secs(20), || {
         reader.load("p1").unwrap().is_some_and(|s| s.fit.is_some())
@@ -125,9 +130,15 @@ fn a_reset_not_yet_written_outlasts_leaving_and_coming_back() {
         user: p1,
         ..ControlRequest::new(ControlOp::ResetUser)
     };
+    let failures = |core: &gazecal_service::calib::Calibration| core.store_counts().unwrap().1;
+    assert_eq!(failures(&core), 0);
     core.handle(Inbound::Control(reset), 100.0, &mut out);
-    // Long enough after for a flush: it takes the reset, and the writer waits.
+    // Long enough after for a flush: it takes the reset (p1 is unchanged
+    // since for the calibration thread), and the writer fails on the lock.
     core.tick(200.0, &mut out);
+    wait_until("the flush met the lock", Duration::from_secs(20), || {
+        failures(&core) > 0
+    });
     core.handle(Inbound::Left { slot, user: p1 }, 201.0, &mut out);
     core.handle(Inbound::Joined { slot, user: p1 }, 202.0, &mut out);
     lock.execute_batch("ROLLBACK").unwrap();
