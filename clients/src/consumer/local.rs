@@ -20,7 +20,9 @@ use crate::transport::{self, IpcNode};
 
 /// Subscribes to raw `<prefix>/v1/gaze` and to `<prefix>/v1/params` (with history, so a late
 /// consumer receives every user's recent parameters once the service next sends or updates its
-/// connections), keeps each user's latest [`ModelParams`] (highest `generation`), and turns
+/// connections), keeps each user's latest [`ModelParams`] (highest `generation` from the
+/// service's current run; a restarted service's replace the old run's whatever their
+/// generation), and turns
 /// every raw frame into a [`CorrectedGaze`] computed here with [`ModelParams::apply`] — no
 /// second hop through the service. Parameters are drained before each frame is corrected.
 ///
@@ -34,7 +36,7 @@ pub struct LocalCorrector {
     gaze: Subscriber<ipc::Service, GazeFrame, ()>,
     gaze_listener: Listener<ipc::Service>,
     params_subscriber: Subscriber<ipc::Service, ModelParams, ()>,
-    params: HashMap<Id, ModelParams>,
+    params: ParamsTable,
     wake: Wake,
     invalid: u64,
     node: IpcNode,
@@ -63,7 +65,7 @@ impl LocalCorrector {
             gaze,
             gaze_listener,
             params_subscriber,
-            params: HashMap::default(),
+            params: ParamsTable::default(),
             wake,
             invalid: 0,
             node,
@@ -112,8 +114,10 @@ impl LocalCorrector {
         self.params.keys()
     }
 
-    /// Forgets every user's parameters (e.g. after the service restarted and counts
-    /// generations from 1 again); fresh ones arrive with the service's next republication.
+    /// Forgets every user's parameters; fresh ones arrive with the service's next
+    /// publication. (A restarted service, which may count a user's generations from 1 again,
+    /// needs no call: its parameters are taken whatever their generation, see
+    /// [`LocalCorrector`].)
     pub fn clear_params(&mut self) {
         self.params.clear();
     }
@@ -136,30 +140,86 @@ impl LocalCorrector {
 
 fn drain_params(
     subscriber: &Subscriber<ipc::Service, ModelParams, ()>,
-    table: &mut HashMap<Id, ModelParams>,
+    table: &mut ParamsTable,
     invalid: &mut u64,
 ) -> Result<usize> {
     let mut fresh = 0;
     while let Some(sample) = subscriber.receive().context("cannot receive model parameters")? {
+        let publisher = sample.header().publisher_id().value();
         let p = *sample;
         if let Err(e) = p.validate() {
             *invalid += 1;
             warn!("model parameters skipped: {e}");
             continue;
         }
-        let newer = table.get(&p.user).is_none_or(|old| p.generation > old.generation);
-        if newer {
-            table.insert(p.user, p);
+        if table.offer(publisher, p) {
             fresh += 1;
         }
     }
     Ok(fresh)
 }
 
+/// Each user's latest parameters. Within one publisher (one run of the service) the highest
+/// generation wins. A new publisher means the service restarted: its parameters for a user
+/// replace the old run's whatever their generation (a restarted service counts the
+/// generations of users it had not stored from 1 again), and samples of a run left behind
+/// that arrive later are ignored.
+#[derive(Debug, Default)]
+struct ParamsTable {
+    params: HashMap<Id, (u128, ModelParams)>,
+    /// The newest publisher seen.
+    current: Option<u128>,
+    /// Publishers seen before it (the most recent few).
+    retired: Vec<u128>,
+}
+
+/// Earlier publishers remembered (a service restarted this often while one consumer runs).
+const RETIRED_KEPT: usize = 8;
+
+impl ParamsTable {
+    /// Takes `p` from `publisher` if it is newer than what is held for its user; true if taken.
+    fn offer(&mut self, publisher: u128, p: ModelParams) -> bool {
+        if self.retired.contains(&publisher) {
+            return false;
+        }
+        match self.current {
+            Some(current) if current != publisher => {
+                if self.retired.len() == RETIRED_KEPT {
+                    self.retired.remove(0);
+                }
+                self.retired.push(current);
+                self.current = Some(publisher);
+            }
+            None => self.current = Some(publisher),
+            Some(_) => {}
+        }
+        let newer = self
+            .params
+            .get(&p.user)
+            .is_none_or(|(from, old)| *from != publisher || p.generation > old.generation);
+        if newer {
+            self.params.insert(p.user, (publisher, p));
+        }
+        newer
+    }
+
+    fn get(&self, user: &Id) -> Option<&ModelParams> {
+        self.params.get(user).map(|(_, p)| p)
+    }
+
+    fn keys(&self) -> impl Iterator<Item = &Id> + '_ {
+        self.params.keys()
+    }
+
+    fn clear(&mut self) {
+        self.params.clear();
+    }
+}
+
 fn poll(
     gaze: &Subscriber<ipc::Service, GazeFrame, ()>,
     params_subscriber: &Subscriber<ipc::Service, ModelParams, ()>,
-    params: &mut HashMap<Id, ModelParams>,
+    params: &mut ParamsTable,
     invalid: &mut u64,
 ) -> Result<Option<CorrectedGaze>> {
     while let Some(sample) = gaze.receive().context("cannot receive gaze frames")? {
@@ -221,6 +281,39 @@ pub fn correct(frame: &GazeFrame, params: Option<&ModelParams>, receive_ns: u64)
 mod tests {
     use super::*;
     use gazecal_ipc_types::Payload;
+
+    fn at(user: &str, generation: u64) -> ModelParams {
+        ModelParams {
+            generation,
+            ..ModelParams::identity(Id::new(user).unwrap())
+        }
+    }
+
+    #[test]
+    fn a_run_keeps_the_highest_generation_and_a_restarted_run_replaces_it() {
+        let (u1, u2) = (Id::new("u1").unwrap(), Id::new("u2").unwrap());
+        let mut table = ParamsTable::default();
+        assert!(table.offer(10, at("u1", 5)));
+        assert!(table.offer(10, at("u2", 3)));
+        assert!(!table.offer(10, at("u1", 4)), "older, same run");
+        assert!(table.offer(10, at("u1", 6)));
+        // The service restarted (a new publisher) and counts u1 from 1 again.
+        assert!(table.offer(11, at("u1", 1)));
+        assert_eq!(table.get(&u1).map(|p| p.generation), Some(1));
+        assert_eq!(
+            table.get(&u2).map(|p| p.generation),
+            Some(3),
+            "kept until the new run sends"
+        );
+        assert!(!table.offer(10, at("u1", 9)), "a late sample of the old run");
+        assert!(!table.offer(10, at("u2", 9)));
+        assert!(table.offer(11, at("u2", 1)));
+        assert!(!table.offer(11, at("u1", 1)), "the same generation again");
+        assert_eq!(table.get(&u1).map(|p| p.generation), Some(1));
+        assert_eq!(table.keys().count(), 2);
+        table.clear();
+        assert!(table.get(&u1).is_none());
+    }
 
     #[test]
     fn correct_applies_and_wraps() {

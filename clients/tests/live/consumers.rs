@@ -36,6 +36,46 @@ fn params(user: &str, generation: u64, scale: f64) -> ModelParams {
     p
 }
 
+/// A restarted service (here a second publisher after the first is gone) counts a user's
+/// generations from 1 again: the consumer takes its parameters over the first run's higher
+/// generation.
+#[test]
+fn local_corrector_takes_a_restarted_services_parameters() {
+    use iceoryx2::port::update_connections::UpdateConnections;
+    let prefix = unique_prefix("restart");
+    {
+        let node = transport::node("test-params-restart").unwrap();
+        let names = ServiceNames::new(&prefix).unwrap();
+        let service = transport::pub_sub::<ModelParams>(&node, names.params(), &qos::PARAMS).unwrap();
+        let mut corrector = LocalCorrector::open(&prefix, Wake::Blocking).unwrap();
+        let p1 = Id::new("p1").unwrap();
+        let wait_for = |corrector: &mut LocalCorrector, generation: u64| {
+            let started = std::time::Instant::now();
+            while corrector.params(&p1).map(|p| p.generation) != Some(generation) {
+                assert!(
+                    started.elapsed() < Duration::from_secs(5),
+                    "generation {generation}: {:?}",
+                    corrector.params(&p1)
+                );
+                corrector.refresh_params().unwrap();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        };
+        {
+            let first_run = service.publisher_builder().create().unwrap();
+            first_run.update_connections().unwrap();
+            first_run.send_copy(params("p1", 7, 1.05)).unwrap();
+            wait_for(&mut corrector, 7);
+        }
+        let second_run = service.publisher_builder().create().unwrap();
+        second_run.update_connections().unwrap();
+        second_run.send_copy(params("p1", 1, 0.95)).unwrap();
+        wait_for(&mut corrector, 1);
+        assert_eq!(corrector.params(&p1), Some(&params("p1", 1, 0.95)));
+    }
+    assert_no_services(&prefix);
+}
+
 fn local_corrector_applies_published_params(tag: &str, wake: Wake) {
     let prefix = unique_prefix(tag);
     let dir = tempfile::tempdir().unwrap();
