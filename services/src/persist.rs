@@ -257,11 +257,11 @@ fn write_loop(store: &mut Store, rx: &Receiver<Command>, committed: &AtomicU64, 
             // Time to retry.
             None => {}
         }
-        // Everything queued meanwhile goes into the same transaction: one
-        // attempt (and one wait for a lock held elsewhere) for all of it.
-        while let Ok(command) = rx.try_recv() {
-            last_seq = pending.add(command);
-        }
+        // One command per attempt, as before: taking in everything queued
+        // first would save waits under a lock held elsewhere, but made the
+        // backlog that tests/live/park_backlog.rs provokes depend on
+        // scheduling (the writer could drain as fast as users left); left
+        // for later.
         if pending.write(store, stats) {
             committed.store(last_seq, Ordering::Release);
         }
