@@ -363,20 +363,30 @@ impl Calibration {
         }
     }
 
+    /// `name`'s stored row, read to `purpose`: `UnknownUser` if there is no
+    /// store or no row, `Internal` (logged) if it cannot be read.
+    fn stored_row(&mut self, name: &str, purpose: &str) -> Result<std::sync::Arc<StoredUser>, Status> {
+        let persist = self.persist.as_mut().ok_or(Status::UnknownUser)?;
+        match persist.load(name) {
+            Ok(Some(row)) => Ok(row),
+            Ok(None) => Err(Status::UnknownUser),
+            Err(e) => {
+                tracing::error!(
+                    user = name,
+                    "cannot read the stored calibration to {purpose}: {e}"
+                );
+                Err(Status::Internal)
+            }
+        }
+    }
+
     /// Resets the calibration `name` has in the store (settings kept), one
     /// generation on, and withdraws its model from consumers that correct
     /// gaze themselves; `UnknownUser` if not stored.
     fn reset_stored(&mut self, name: &str, out: &mut impl FnMut(Outbound)) -> Status {
-        let Some(persist) = self.persist.as_mut() else {
-            return Status::UnknownUser;
-        };
-        let row = match persist.load(name) {
-            Ok(Some(row)) => row,
-            Ok(None) => return Status::UnknownUser,
-            Err(e) => {
-                tracing::error!(user = name, "cannot read the stored calibration to reset it: {e}");
-                return Status::Internal;
-            }
+        let row = match self.stored_row(name, "reset it") {
+            Ok(row) => row,
+            Err(status) => return status,
         };
         let mut cal = match self.decode(&row) {
             Ok(cal) => cal,
@@ -793,26 +803,17 @@ impl Calibration {
             cal.dirty |= cal.settings != before;
             return Status::Ok;
         }
-        let Some(persist) = self.persist.as_mut() else {
-            return Status::UnknownUser;
-        };
-        let stored = match persist.load(name) {
-            Ok(Some(stored)) => stored,
-            Ok(None) => return Status::UnknownUser,
-            Err(e) => {
-                tracing::error!(
-                    user = name,
-                    "cannot read the stored calibration to change its settings: {e}"
-                );
-                return Status::Internal;
-            }
+        let stored = match self.stored_row(name, "change its settings") {
+            Ok(stored) => stored,
+            Err(status) => return status,
         };
         let changed = StoredUser {
             settings: stored_settings_after(stored.settings, request),
             updated_unix_ms: unix_ms_now(),
             ..StoredUser::clone(&stored)
         };
-        if persist.park(changed) {
+        // A row was read: there is a store.
+        if self.persist.as_mut().is_some_and(|persist| persist.park(changed)) {
             tracing::info!(user = name, op = ?op, "settings changed in the store");
             Status::Ok
         } else {
